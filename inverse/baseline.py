@@ -90,6 +90,7 @@ def skid_formula_estimate(distance, params, *, iterations=8) -> tuple[float, flo
     Returns:
         (v0 [m/s], μ used).
     """
+    import jax
     import numpy as np
 
     from twqd_jax.friction import table_friction
@@ -99,10 +100,12 @@ def skid_formula_estimate(distance, params, *, iterations=8) -> tuple[float, flo
     g = float(params.vehicle.g)
     table = friction_table(params)  # cached; includes mu_scale
     values = np.asarray(table.values)
+    # one compiled lookup (op-by-op eager dispatch compiled ~30 kernels, ~1.5 s cold)
+    lookup = jax.jit(table_friction)
     v_slide = 10.0
     mu = v0 = 0.0
     for _ in range(iterations):
-        mu = float(table_friction(table.replace(values=values), v_slide))
+        mu = float(lookup(table.replace(values=values), np.asarray(v_slide, values.dtype)))
         v0 = skid_to_stop_speed(d, mu, g=g)
         v_slide = max(0.5 * v0, 0.1)
     return v0, mu

@@ -294,10 +294,11 @@ def _assemble(theta, names, base, params, table):
     return man, p, table.replace(scale=scale)
 
 
-def _residuals_theta(theta, data, *, names, n_steps):
+def _residuals_theta(theta, data, *, names, n_steps, axis_name=None):
     man, p, table = _assemble(theta, names, data["base"], data["params"], data["table"])
     f, info = simulate_marks(
-        p, man, table, data["wheel"], data["lo"], data["hi"], dt=data["dt"], n_steps=n_steps
+        p, man, table, data["wheel"], data["lo"], data["hi"], dt=data["dt"], n_steps=n_steps,
+        axis_name=axis_name,
     )
     r, k = weighted_residuals(
         f, data["y"], data["sigma"], data["mask"], use_sigma=data["use_sigma"],
@@ -306,59 +307,62 @@ def _residuals_theta(theta, data, *, names, n_steps):
     # stage-1 guide rows: observed vs simulated mark length (end of the path) per wheel
     r_len = data["w_len"] * data["len_mask"] * (data["len_obs"] - info["path_end"]) / data["len_sigma"]
     r = jnp.concatenate([r, r_len])
-    return r, dict(k=k, f=f, gate=info["gate"], path_end=info["path_end"])
+    return r, dict(k=k, f=f, gate=info["gate"], path_end=info["path_end"], steps=info["steps"])
 
 
-def _residuals_z(z, data, *, names, n_steps):
+def _residuals_z(z, data, *, names, n_steps, axis_name=None):
     return _residuals_theta(_theta(z, data["lo_b"], data["hi_b"]), data, names=names,
-                            n_steps=n_steps)  # fmt: skip
+                            n_steps=n_steps, axis_name=axis_name)  # fmt: skip
 
 
 def _value_and_jac(z, data, names, n_steps):
+    # under _solve's vmap over the starts: the time loops share one trip count
     def f(zz):
-        r, aux = _residuals_z(zz, data, names=names, n_steps=n_steps)
+        r, aux = _residuals_z(zz, data, names=names, n_steps=n_steps, axis_name=START_AXIS)
         return r, (r, aux)
 
     J, (r, aux) = jax.jacfwd(f, has_aux=True)(z)
     return r, J, aux
 
 
-def _lm_init(z0, data, names, n_steps):
-    """Solver state of one start (residuals and Jacobian at ``z0``)."""
-    r0, J0, aux0 = _value_and_jac(z0, data, names, n_steps)
+def _lm_init(z0, r_shape, aux_shape):
+    """Solver state of one start before its first evaluation (``z_try`` = ``z0``)."""
     dtype = z0.dtype
+    zeros = lambda s: jnp.zeros(s.shape, s.dtype)  # noqa: E731
     return dict(
-        z=z0, r=r0, J=J0, aux=aux0, phi=0.5 * jnp.dot(r0, r0), lam=jnp.asarray(1e-3, dtype),
-        nu=jnp.asarray(2.0, dtype), it=jnp.asarray(0, jnp.int32), done=jnp.asarray(False),
-        conv=jnp.asarray(False), reason=jnp.asarray(0, jnp.int32),
+        z=z0, z_try=z0, step=jnp.zeros_like(z0), pred=jnp.zeros((), dtype),
+        r=zeros(r_shape), J=jnp.zeros(r_shape.shape + z0.shape, dtype),
+        aux=jax.tree_util.tree_map(zeros, aux_shape), phi=jnp.asarray(jnp.inf, dtype),
+        lam=jnp.asarray(1e-3, dtype), nu=jnp.asarray(2.0, dtype),
+        it=jnp.asarray(0, jnp.int32), done=jnp.asarray(False), conv=jnp.asarray(False),
+        reason=jnp.asarray(0, jnp.int32),
     )  # fmt: skip
 
 
-def _lm_step(st, data, names, n_steps):
-    """One Levenberg–Marquardt iteration of one start (Marquardt scaling, Nielsen's λ).
+def _lm_step(st, first, data, names, n_steps):
+    """Evaluate one start's trial point and take one Levenberg–Marquardt decision
+    (Marquardt scaling, Nielsen's λ), then propose the next trial point.
 
-    A finished start (``done``) is returned unchanged. ``reason``: 1 scaled gradient,
-    2 relative loss change, 3 step size, 4 zero loss, 5 stalled at a stationary point,
-    6 stalled elsewhere, 7 stopped because other starts agreed on a better optimum.
+    Each call evaluates the residuals and Jacobian once, at ``z_try``: on the first call
+    (``first``) that is the start itself, accepted unconditionally and not counted as an
+    iteration; afterwards it is the step proposed by the previous call, accepted if it
+    lowers the loss. One evaluation per call keeps a single copy of the forward-mode
+    simulation in the compiled solver (half the compile time of an evaluate-then-loop
+    layout). A finished start (``done``) is returned unchanged. ``reason``: 1 scaled
+    gradient, 2 relative loss change, 3 step size, 4 zero loss, 5 stalled at a stationary
+    point, 6 stalled elsewhere, 7 stopped because other starts agreed on a better optimum.
     """
-    z, r, J, phi, lam, nu = st["z"], st["r"], st["J"], st["phi"], st["lam"], st["nu"]
-    g = J.T @ r
-    H = J.T @ J
-    d = jnp.diag(H)
-    d = jnp.maximum(d, 1e-12 * jnp.max(d) + 1e-300)
-    step = jnp.linalg.solve(H + lam * jnp.diag(d), -g)
-    z_new = z + step
-    r_new, J_new, aux_new = _value_and_jac(z_new, data, names, n_steps)
+    z, step, phi, lam, nu = st["z"], st["step"], st["phi"], st["lam"], st["nu"]
+    r_new, J_new, aux_new = _value_and_jac(st["z_try"], data, names, n_steps)
     phi_new = 0.5 * jnp.dot(r_new, r_new)
-    pred = -(step @ g) - 0.5 * step @ (H @ step)
-    rho = (phi - phi_new) / jnp.maximum(pred, 1e-300)
-    ok = jnp.isfinite(phi_new) & (phi_new < phi)
-    lam_ok = lam * jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+    rho = (phi - phi_new) / jnp.maximum(st["pred"], 1e-300)
+    ok = first | (jnp.isfinite(phi_new) & (phi_new < phi))
+    lam_ok = jnp.where(first, lam, lam * jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3))
     lam_new = jnp.where(ok, lam_ok, lam * nu)
     nu_new = jnp.where(ok, 2.0, nu * 2.0)
-    z_acc = jnp.where(ok, z_new, z)
-    r_acc = jnp.where(ok, r_new, r)
-    J_acc = jnp.where(ok, J_new, J)
+    z_acc = jnp.where(ok, st["z_try"], z)
+    r_acc = jnp.where(ok, r_new, st["r"])
+    J_acc = jnp.where(ok, J_new, st["J"])
     phi_acc = jnp.where(ok, phi_new, phi)
     g_acc = J_acc.T @ r_acc
     col = jnp.sqrt(jnp.sum(J_acc**2, axis=0))
@@ -366,19 +370,28 @@ def _lm_step(st, data, names, n_steps):
     f_small = ok & ((phi - phi_new) <= data["ftol"] * phi)
     x_small = ok & (jnp.linalg.norm(step) <= data["xtol"] * (jnp.linalg.norm(z) + data["xtol"]))
     g_small = cosine <= data["gtol"]
-    zero = phi_acc <= 1e-28 * r.shape[0]
+    zero = phi_acc <= 1e-28 * r_new.shape[0]
     stuck = lam_new > 1e16
-    conv = f_small | x_small | g_small | zero | (stuck & (cosine <= 1e-4))
+    conv = ~first & (f_small | x_small | g_small | zero | (stuck & (cosine <= 1e-4)))
     reason = jnp.where(g_small, 1, jnp.where(f_small, 2, jnp.where(x_small, 3,
                        jnp.where(zero, 4, jnp.where(conv, 5, 6))))).astype(jnp.int32)  # fmt: skip
     aux_acc = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), aux_new, st["aux"])
+    # the next trial point from the accepted state
+    H = J_acc.T @ J_acc
+    d = jnp.diag(H)
+    d = jnp.maximum(d, 1e-12 * jnp.max(d) + 1e-300)
+    step_next = jnp.linalg.solve(H + lam_new * jnp.diag(d), -g_acc)
+    pred = -(step_next @ g_acc) - 0.5 * step_next @ (H @ step_next)
     new = dict(
-        z=z_acc, r=r_acc, J=J_acc, aux=aux_acc, phi=phi_acc, lam=lam_new, nu=nu_new,
-        it=st["it"] + 1, done=conv | stuck, conv=conv, reason=reason,
+        z=z_acc, z_try=z_acc + step_next, step=step_next, pred=pred, r=r_acc, J=J_acc,
+        aux=aux_acc, phi=phi_acc, lam=lam_new, nu=nu_new,
+        it=st["it"] + jnp.where(first, 0, 1).astype(jnp.int32), done=conv | stuck,
+        conv=conv, reason=jnp.where(first, 0, reason).astype(jnp.int32),
     )  # fmt: skip
     return jax.tree_util.tree_map(lambda old, nw: jnp.where(st["done"], old, nw), st, new)
 
 
+START_AXIS = "start"  # name of _solve's vmap over the starts (see loss.simulate_marks)
 AGREE = 3  # starts converged to the same best loss that end the search
 
 
@@ -386,13 +399,18 @@ AGREE = 3  # starts converged to the same best loss that end the search
 def _solve(z0, data, *, names, n_steps):
     """All starts (S, p) in one jitted loop, each iteration vmapped over the starts.
 
-    The loop ends when every start has converged or stalled, at the iteration cap, or
-    once ``AGREE`` starts (or all, if fewer) have converged to the same lowest loss
-    (relative 1e-6): further iterations of the others could only find that optimum
-    again or a worse one. Tolerances, the cap and the guide weight are traced, so both
-    stages share one compile.
+    The first pass evaluates the starts; each further pass is one LM iteration of every
+    start (:func:`_lm_step`). The loop ends when every start has converged or stalled, at
+    the iteration cap, or once ``AGREE`` starts (or all, if fewer) have converged to the
+    same lowest loss (relative 1e-6): further iterations of the others could only find
+    that optimum again or a worse one. Tolerances, the cap and the guide weight are
+    traced, so both stages share one compile.
     """
-    init = jax.vmap(lambda z: _lm_init(z, data, names, n_steps))(z0)
+    # shapes of one start's residuals and diagnostics (a cheap trace: no derivatives)
+    r_shape, aux_shape = jax.eval_shape(
+        lambda z: _residuals_z(z, data, names=names, n_steps=n_steps), z0[0]
+    )
+    init = jax.vmap(lambda z: _lm_init(z, r_shape, aux_shape))(z0)
     n_agree = min(AGREE, z0.shape[0])
 
     def agreed(st):
@@ -402,11 +420,14 @@ def _solve(z0, data, *, names, n_steps):
 
     def cond(carry):
         st, k = carry
-        return jnp.any(~st["done"]) & (k < data["max_iter"]) & ~agreed(st)
+        more = jnp.any(~st["done"]) & (k <= data["max_iter"]) & ~agreed(st)
+        return (k == 0) | more
 
     def body(carry):
         st, k = carry
-        return jax.vmap(lambda s: _lm_step(s, data, names, n_steps))(st), k + 1
+        step = jax.vmap(lambda s: _lm_step(s, k == 0, data, names, n_steps),
+                        axis_name=START_AXIS)  # fmt: skip
+        return step(st), k + 1
 
     st, _ = jax.lax.while_loop(cond, body, (init, jnp.asarray(0, jnp.int32)))
     stopped = ~st["done"] & agreed(st)

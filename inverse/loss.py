@@ -49,32 +49,62 @@ DEFAULT_FLOOR = 0.02  # additive floor, fraction of the largest observed deposit
 TINY = 1e-300
 
 
-def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps):
+GATE_DONE = 1e-13  # stop latch below this: the vehicle is frozen, the loop may end
+
+
+def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_name=None):
     """Simulated mean deposit over each measurement cell, and run diagnostics.
 
     Args:
         params: :class:`twqd_jax.Params`.  maneuver: :class:`twqd_jax.Maneuver` (scalars).
         table: friction table of ``params`` (its ``scale`` is the friction scale used).
         wheel: (M,) int wheel index per reading.  lo, hi: (M,) cell edges [m].
-        dt: step [s] (traced scalar).  n_steps: number of steps (static).
+        dt: step [s] (traced scalar).  n_steps: number of steps (static, the horizon).
+        axis_name: name of an enclosing ``vmap`` axis (the solver's starts), or None.
+
+    The time loop is a ``lax.while_loop`` that ends at the horizon or once the stop latch
+    has fallen below ``GATE_DONE`` (the vehicle is frozen: every later step would leave
+    the path and deposit unchanged to ~1e-13 relative), so a 4 s stop in a 7.5 s horizon
+    costs 4 s of steps. Under the solver's ``vmap`` over starts the loop runs until the
+    last start has stopped (``lax.pmax`` over ``axis_name``: one shared, unbatched trip
+    count, so the series buffers are written in place and not selected per start).
+    Forward-mode derivatives (``jax.jvp``/``jacfwd``, which the solver uses) pass through
+    the loop; reverse mode does not (``while_loop`` has no transpose).
 
     Returns:
         (f, info): ``f`` (M,) cell means [kg/m]; ``info`` dict with ``gate`` (the stop
-        latch at the horizon, ≈0 once stopped) and ``path_end`` (4,) [m].
+        latch at the end of the loop, ≈0 once stopped) and ``path_end`` (4,) [m].
     """
-    s0 = initial_state(params, maneuver.v0)
+    # every carry leaf depends on the unknowns (0·anchor), so jvp and vmap find the loop's
+    # tangent and batch structure in one pass instead of re-tracing the RHS to a fixpoint
+    anchor = 0.0 * (sum(jax.tree_util.tree_leaves(maneuver)) + table.scale)
+    s0 = jax.tree_util.tree_map(lambda x: x + anchor, initial_state(params, maneuver.v0))
+    buf = jnp.zeros((n_steps + 1,) + jnp.shape(s0.path), s0.path.dtype) + anchor
 
-    @jax.checkpoint
-    def body(state, k):
+    def running(carry):
+        k, state, _, _ = carry
+        gate = state.gate
+        if axis_name is not None:
+            gate = jax.lax.pmax(gate, axis_name)
+        return (k < n_steps) & (gate > GATE_DONE)
+
+    def body(carry):
+        k, state, path, dep = carry
         # stage loop: one RHS copy in the program, ~3x faster jacfwd compile, same run time
         new, aux = rk4_step(state, k * dt, dt, maneuver, params, table, stage_loop=True)
-        return new, (state.path, aux["deposit"])
+        path = jax.lax.dynamic_update_index_in_dim(path, state.path, k, 0)
+        dep = jax.lax.dynamic_update_index_in_dim(dep, aux["deposit"], k, 0)
+        return k + 1, new, path, dep
 
-    final, (path, dep) = jax.lax.scan(body, s0, jnp.arange(n_steps, dtype=dt.dtype))
-    path = jnp.concatenate([path, final.path[None]], axis=0)
-    dep = jnp.concatenate([dep, jnp.zeros_like(dep[:1])], axis=0)
+    k_end, final, path, dep = jax.lax.while_loop(
+        running, body, (jnp.asarray(0, jnp.int32), s0, buf, buf)
+    )
+    # after the last step the vehicle stands still: path held, no further deposit
+    done = (jnp.arange(n_steps + 1) >= k_end)[:, None]
+    path = jnp.where(done, final.path, path)
+    dep = jnp.where(done, 0.0, dep)
     f = cell_means(path, dep, wheel, lo, hi)
-    return f, dict(gate=final.gate, path_end=final.path)
+    return f, dict(gate=final.gate, path_end=final.path, steps=k_end)
 
 
 def vst(x, rel, a):

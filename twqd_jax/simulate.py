@@ -131,7 +131,9 @@ def rk4_step(state, t, dt, maneuver, params, table, *, stage_loop: bool = False)
     if stage_loop:
         nodes = jnp.asarray(RK4_NODES, dt.dtype)
         weights = jnp.asarray(RK4_WEIGHTS, dt.dtype)
-        k0 = jax.tree_util.tree_map(jnp.zeros_like, state)
+        # k0 = 0·state, not zeros_like: the stage carry then has the state's tangents and
+        # batch axes from the start, and jvp/vmap need no fixpoint passes over the RHS
+        k0 = jax.tree_util.tree_map(lambda x: 0.0 * x, state)
 
         def stage(carry, cw):
             k_prev, acc = carry
