@@ -40,16 +40,13 @@ import jax
 import jax.numpy as jnp
 
 from twqd_jax.simulate import rk4_step
-from twqd_jax.vehicle import initial_state
+from twqd_jax.vehicle import GATE_DONE, initial_state
 
 from .observations import cell_means
 
 DEFAULT_REL = 0.05  # multiplicative part of the noise model (relative std of a reading)
 DEFAULT_FLOOR = 0.02  # additive floor, fraction of the largest observed deposit
 TINY = 1e-300
-
-
-GATE_DONE = 1e-13  # stop latch below this: the vehicle is frozen, the loop may end
 
 
 def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_name=None):
@@ -83,10 +80,10 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
 
     def running(carry):
         k, state, _, _ = carry
-        gate = state.gate
+        moving = (state.gate > GATE_DONE).astype(jnp.int32)  # a NaN run counts as done
         if axis_name is not None:
-            gate = jax.lax.pmax(gate, axis_name)
-        return (k < n_steps) & (gate > GATE_DONE)
+            moving = jax.lax.pmax(moving, axis_name)
+        return (k < n_steps) & (moving > 0)
 
     def body(carry):
         k, state, path, dep = carry

@@ -240,13 +240,13 @@ def check_dt(dt) -> None:
         raise ValueError(f"dt must be in (0, 0.01] s, got {dt}")
 
 
-def estimate_stop_time(params, maneuver) -> float:
-    """A conservative estimate of the time to stop [s] from concrete values (for horizons).
+def stop_time_estimates(params, maneuver) -> np.ndarray:
+    """Conservative stop-time estimates [s] per scenario, from concrete values.
 
-    Per scenario (any field of ``maneuver`` and any parameter leaf may be batched):
-    deceleration is the smaller of the brake-limited one (Σ T_b / (R_e m)) and 1.1 g times
+    Any field of ``maneuver`` and any parameter leaf may be batched (N,): deceleration is
+    the smaller of the brake-limited one (Σ T_b / (R_e m)) and 1.1 g times
     ``road.mu_scale`` (capped at 1), plus rolling resistance; the estimate adds 30% and the
-    ramp. Returns the largest estimate of the batch.
+    ramp. Returns an array of the broadcast batch shape (0-d for scalars).
     """
     veh = params.vehicle
     f = lambda x: np.asarray(x, dtype=float)  # noqa: E731
@@ -255,8 +255,12 @@ def estimate_stop_time(params, maneuver) -> float:
     decel_brake = torque / (f(veh.R_e) * f(veh.m))
     mu_scale = np.minimum(f(params.road.mu_scale), 1.0)
     decel = np.minimum(decel_brake, 1.1 * g * mu_scale) + f(veh.f_r) * g
-    est = 1.3 * f(maneuver.v0) / np.maximum(decel, 1e-6) + f(maneuver.ramp_time)
-    return float(np.max(est))
+    return 1.3 * f(maneuver.v0) / np.maximum(decel, 1e-6) + f(maneuver.ramp_time)
+
+
+def estimate_stop_time(params, maneuver) -> float:
+    """The largest :func:`stop_time_estimates` of a (possibly batched) input [s]."""
+    return float(np.max(stop_time_estimates(params, maneuver)))
 
 
 def horizon(params, maneuver) -> float:

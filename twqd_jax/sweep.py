@@ -49,8 +49,9 @@ from .simulate import (
     n_steps_for,
     rk4_step,
     sideslip_series,
+    stop_time_estimates,
 )
-from .vehicle import initial_state
+from .vehicle import GATE_DONE, initial_state
 from .wear import DIFFERENCES, WHEELS, differences
 
 KG_TO_MG = 1e6
@@ -146,38 +147,57 @@ def _finish(final, max_abs_diff, peak_r, max_beta, max_yaw, params) -> ScenarioS
     )
 
 
-def summary_run(params, maneuver, table, dt, n_steps: int) -> ScenarioSummary:
+def summary_run(params, maneuver, table, dt, n_steps: int, *, axis_name=None) -> ScenarioSummary:
     """Integrate one scenario keeping only running summaries (no per-step series).
 
     The same RK4 step as :func:`~twqd_jax.simulate` (so the results agree with
-    ``summarize(simulate(...))`` to rounding), inside one ``lax.scan`` of static length
-    ``n_steps`` whose carry is the state plus running maxima. Written for one scenario;
-    batch with ``vmap``; differentiable (forward mode is what :func:`sensitivity` uses).
+    ``summarize(simulate(...))`` to rounding). The loop is a ``lax.while_loop`` of at most
+    ``n_steps`` steps that ends once the stop latch has fallen below
+    :data:`~twqd_jax.vehicle.GATE_DONE` (the vehicle is frozen: later steps would change
+    nothing but rounding), so a 4 s stop in a 6 s horizon costs 4 s of steps. Written for
+    one scenario; batch with ``vmap(..., axis_name=name)`` and pass ``axis_name=name``: the
+    batch then shares one trip count (``lax.pmax`` of the latch over the batch), which
+    ends when its last scenario has stopped and keeps the loop state unselected. (Without
+    ``axis_name`` a vmapped loop still works, selecting every carry leaf per scenario.)
+    Forward-mode differentiable (``jax.jvp``/``jacfwd``, what :func:`sensitivity` and
+    :func:`calibrate` use); reverse mode is not available through a while loop.
 
     Args:
         params: :class:`~twqd_jax.Params`.  maneuver: :class:`~twqd_jax.Maneuver` (scalars).
         table: friction table of ``params``.  dt: step [s] (array).  n_steps: static int.
+        axis_name: name of the enclosing ``vmap`` axis, or None.
 
     Returns:
         :class:`ScenarioSummary`.
     """
     s0 = initial_state(params, maneuver.v0)
-    z = jnp.zeros_like(s0.u)
-    carry0 = (s0, jnp.zeros((4,), z.dtype), z, z, z, z)
+    # every carry leaf depends on the inputs (0·anchor): jvp/vmap then find the loop's
+    # tangent and batch structure in one pass, without re-tracing the RHS to a fixpoint
+    anchor = 0.0 * (sum(jax.tree_util.tree_leaves(maneuver)) + table.scale)
+    s0 = jax.tree_util.tree_map(lambda x: x + anchor, s0)
+    z = jnp.zeros_like(s0.u) + anchor
+    carry0 = (jnp.asarray(0, jnp.int32), s0, jnp.zeros((4,), z.dtype) + anchor, z, z, z, z)
 
-    def body(carry, k):
-        state, mdiff, peak_abs_r, peak_r, max_beta, max_yaw = carry
-        new, _ = rk4_step(state, k * dt, dt, maneuver, params, table)
+    def running(carry):
+        k, state = carry[0], carry[1]
+        moving = (state.gate > GATE_DONE).astype(jnp.int32)  # a NaN run counts as done
+        if axis_name is not None:
+            moving = jax.lax.pmax(moving, axis_name)
+        return (k < n_steps) & (moving > 0)
+
+    def body(carry):
+        k, state, mdiff, peak_abs_r, peak_r, max_beta, max_yaw = carry
+        new, _ = rk4_step(state, k.astype(dt.dtype) * dt, dt, maneuver, params, table)
         mdiff = jnp.maximum(mdiff, jnp.abs(_diff_vector(new.wear)))
         bigger = jnp.abs(new.r) > peak_abs_r
         peak_r = jnp.where(bigger, new.r, peak_r)
         peak_abs_r = jnp.where(bigger, jnp.abs(new.r), peak_abs_r)
         max_beta = jnp.maximum(max_beta, sideslip_series(new.u, new.v))
         max_yaw = jnp.maximum(max_yaw, jnp.abs(new.yaw))
-        return (new, mdiff, peak_abs_r, peak_r, max_beta, max_yaw), None
+        return (k + 1, new, mdiff, peak_abs_r, peak_r, max_beta, max_yaw)
 
-    carry, _ = jax.lax.scan(body, carry0, jnp.arange(n_steps, dtype=dt.dtype))
-    final, mdiff, _, peak_r, max_beta, max_yaw = carry
+    carry = jax.lax.while_loop(running, body, carry0)
+    _, final, mdiff, _, peak_r, max_beta, max_yaw = carry
     return _finish(final, mdiff, peak_r, max_beta, max_yaw, params)
 
 
@@ -532,9 +552,17 @@ def _batched_paths(params) -> list[str]:
     return [p for p in leaf_paths(params) if np.ndim(get_leaf(params, p)) == 1]
 
 
+SCENARIO_AXIS = "scenario"  # name of the vmap axis over a chunk's scenarios
+
+
 @functools.lru_cache(maxsize=64)
-def _chunk_fn(treedef, batched_flags, shared_table: bool, full_series: bool, n_steps: int):
-    """Jitted vmapped runner for one chunk (cached per structure)."""
+def _chunk_fn(treedef, batched_flags, shared_table: bool, full_series: bool, n_steps: int,
+              mesh=None):  # fmt: skip
+    """Jitted vmapped runner for one chunk (cached per structure).
+
+    With a ``mesh`` the chunk is split over its devices by ``shard_map``: each device runs
+    its own loop over its share, ending when its own last scenario has stopped.
+    """
     p_axes = jax.tree_util.tree_unflatten(treedef, [0 if b else None for b in batched_flags])
 
     def one(params, maneuver, table_shared, dt):
@@ -545,9 +573,19 @@ def _chunk_fn(treedef, batched_flags, shared_table: bool, full_series: bool, n_s
         if full_series:
             traj = _simulate_impl(params, maneuver, table, dt, n_steps)
             return summary_from_trajectory(traj, params), traj
-        return summary_run(params, maneuver, table, dt, n_steps), None
+        summ = summary_run(params, maneuver, table, dt, n_steps, axis_name=SCENARIO_AXIS)
+        return summ, None
 
-    return jax.jit(jax.vmap(one, in_axes=(p_axes, 0, None, None)))
+    f = jax.vmap(one, in_axes=(p_axes, 0, None, None), axis_name=SCENARIO_AXIS)
+    if mesh is not None:
+        from jax.sharding import PartitionSpec as P
+
+        p_specs = jax.tree_util.tree_unflatten(
+            treedef, [P("batch") if b else P() for b in batched_flags]
+        )
+        f = jax.shard_map(f, mesh=mesh, in_specs=(p_specs, P("batch"), P(), P()),
+                          out_specs=P("batch"), check_vma=False)  # fmt: skip
+    return jax.jit(f)
 
 
 def _take(tree, idx, flags=None):
@@ -662,25 +700,32 @@ def sweep(
         raise ValueError(f"batch_size must be a positive integer, got {batch_size}")
     batch_size = min(batch_size, n)
     batch_size = n_dev * math.ceil(batch_size / n_dev)
-    fn = _chunk_fn(treedef, flags, shared_table, bool(full_series), n_steps)
+    fn = _chunk_fn(treedef, flags, shared_table, bool(full_series), n_steps, mesh)
     dt_arr = jnp.asarray(dt, dtype)
 
-    chunks_s, chunks_t = [], []
+    chunks_s, chunks_t, chunks_i = [], [], []
     n_chunks = math.ceil(n / batch_size)
+    # Each chunk's loop ends when its last scenario has stopped, so scenarios are run in
+    # order of their estimated stop time (chunks of similar stops), dealt round-robin to
+    # the devices within a chunk (each device's loop ends with its own last scenario);
+    # results are put back in input order at the end.
+    order = np.argsort(np.broadcast_to(stop_time_estimates(params, man_np), (n,)), kind="stable")
     for c in range(n_chunks):
         t0 = time.perf_counter()
-        idx = np.arange(c * batch_size, (c + 1) * batch_size)
-        idx = np.minimum(idx, n - 1)  # pad the last chunk by repeating its last scenario
+        pos = np.arange(c * batch_size, (c + 1) * batch_size)
+        pos = np.minimum(pos, n - 1)  # pad the last chunk by repeating its last scenario
+        pos = pos.reshape(-1, n_dev).T.ravel()  # device d gets every n_dev-th scenario
+        idx = order[pos]
         p_c = _take(params, idx, flags)
         m_c = _take(man_np, idx)
         if mesh is not None:
             p_c, m_c = _shard(mesh, p_c, m_c, flags)
         summ, traj = fn(p_c, m_c, table_shared, dt_arr)
         real = min(batch_size, n - c * batch_size)
-        drop_padding = functools.partial(_head, k=real)
-        chunks_s.append(jax.tree_util.tree_map(drop_padding, summ))
+        chunks_i.append(idx)
+        chunks_s.append(jax.tree_util.tree_map(np.asarray, summ))
         if full_series:
-            chunks_t.append(jax.tree_util.tree_map(drop_padding, traj))
+            chunks_t.append(jax.tree_util.tree_map(np.asarray, traj))
         if progress:
             done = c * batch_size + real
             print(
@@ -690,13 +735,21 @@ def sweep(
                 flush=True,
             )
 
-    summary = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks_s)
+    where = np.concatenate(chunks_i)  # input index of every row run (padding repeats one)
+
+    def in_input_order(*xs):
+        rows = np.concatenate(xs)
+        out = np.empty((n,) + rows.shape[1:], rows.dtype)
+        out[where] = rows
+        return out
+
+    summary = jax.tree_util.tree_map(in_input_order, *chunks_s)
     keep = set(outputs) | set(_FLAG_FIELDS)
     summary = ScenarioSummary(
         **{f: (getattr(summary, f) if f in keep else None) for f in SUMMARY_FIELDS}
     )
     series = (
-        jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks_t) if full_series else None
+        jax.tree_util.tree_map(in_input_order, *chunks_t) if full_series else None
     )
     unstopped = int(np.sum(summary.finite & ~summary.stopped))
     if unstopped:
@@ -717,10 +770,6 @@ def sweep(
         seconds=time.perf_counter() - t_start,
         n_devices=n_dev,
     )
-
-
-def _head(x, k):
-    return np.asarray(x)[:k]
 
 
 def _shard(mesh, p_c, m_c, flags):

@@ -21,6 +21,9 @@ from .wear import deposit_per_metre, wear_rate
 
 SPEED_EPS = 1e-3  # m/s, floor inside √(u² + v²) for distances and the stop gate
 GATE_TIME = 0.01  # s, time constant of the one-way stop latch (see update_stop_gate)
+# latch below this: the vehicle is frozen (every later step changes the state by less than
+# this fraction of its rates), so a time loop may end there (loops with early exit)
+GATE_DONE = 1e-13
 
 
 @pytree_dataclass
