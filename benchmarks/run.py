@@ -342,6 +342,50 @@ def _residual_fn(n_unknowns):
     return residual, theta
 
 
+RECON_UNKNOWNS = {
+    3: (("v0", "brake_torque_front", "brake_torque_rear"), (22.0, 800.0, 500.0)),
+    4: (("v0", "steering_wheel_angle", "brake_torque_front", "brake_torque_rear"),
+        (22.0, 0.05, 800.0, 500.0)),
+}  # fmt: skip
+
+
+def bench_reconstruction_jacobian(tab, quick):
+    """The reconstruction's own residuals (inverse.Problem on the shipped example, 408
+    readings, the solver's early-exit time loop): forward run and forward-mode Jacobian.
+    The ratio is taken against the faster of the two forward variants (RK4 stages inline,
+    or in the inner stage loop the solver compiles)."""
+    try:
+        import inverse
+        from inverse.fit import Problem
+    except ImportError:
+        tab.add("jacobian", "reconstruction residual Jacobian", NA, "", "inverse not importable")
+        return {}
+    obs = inverse.load_marks(inverse.EXAMPLE_MARKS)
+    out = {}
+    for k in (4,) if quick else (3, 4):
+        names, truth = RECON_UNKNOWNS[k]
+        prob = Problem(obs, tj.default_params(), unknowns=names)
+        theta = jnp.asarray(truth, jnp.float64)
+        fwd_loop, tc_l = timed_compile(jax.jit(prob.residuals), theta)
+        fwd_inline, tc_i = timed_compile(jax.jit(lambda th: prob.residuals(th, stage_loop=False)),
+                                         theta)  # fmt: skip
+        jac, tc_j = timed_compile(jax.jit(prob.jacobian), theta)
+        t_l = median_time(lambda: fwd_loop(theta))
+        t_i = median_time(lambda: fwd_inline(theta))
+        t_j = median_time(lambda: jac(theta))
+        t_f = min(t_l, t_i)
+        tab.add("jacobian", f"reconstruction residuals, {k} unknowns: forward, stages inline",
+                t_i * 1e3, "ms", f"compile {tc_i:.1f} s; {prob.m} readings, {prob.n_steps} "
+                f"steps of {prob.dt * 1e3:g} ms at most (the loop ends at the stop)")  # fmt: skip
+        tab.add("jacobian", f"reconstruction residuals, {k} unknowns: forward, stage loop",
+                t_l * 1e3, "ms", f"compile {tc_l:.1f} s (the solver's variant)")  # fmt: skip
+        tab.add("jacobian", f"reconstruction residual Jacobian (jacfwd), {k} unknowns / forward",
+                t_j / t_f, "×", f"{t_j * 1e3:.0f} ms; compile {tc_j:.1f} s; against the faster "
+                f"forward variant (vs the stage-loop forward: {t_j / t_l:.2f}×)")  # fmt: skip
+        out[k] = t_j / t_f
+    return out
+
+
 def bench_jacobian(tab, quick, reverse=True):
     note = ("own residual (deposit along the marks + stopping distance vs synthetic "
             "observations, through simulate); the reconstruction's own Jacobian is timed "
@@ -464,8 +508,10 @@ def bench_reconstruct(tab, quick):
         tab.add("reconstruct", "twqd reconstruct, warm (second call in process)", NA, "")
         return {}
     # cold: fresh process; warm: the CLI's main() twice in one process, time the second
-    code = ("import time,sys; from twqd_jax.cli import main; a=sys.argv[1:]; "
-            "t=time.perf_counter(); main(a); t1=time.perf_counter()-t; "
+    # cold = process start to the end of the first main(), imports included (the clock
+    # starts before twqd_jax is imported); warm = a second main() in the same process
+    code = ("import time,sys; t=time.perf_counter(); from twqd_jax.cli import main; "
+            "a=sys.argv[1:]; main(a); t1=time.perf_counter()-t; "
             "t=time.perf_counter(); main(a); print('TIMES', t1, time.perf_counter()-t)")  # fmt: skip
     out_dir = tempfile.mkdtemp(prefix="twqd-bench-rec-")
     args = ["reconstruct", str(example), "--out", out_dir, "--quiet"]
@@ -481,10 +527,12 @@ def bench_reconstruct(tab, quick):
                 f"failed (rc {p.returncode}): {p.stderr.strip()[-100:]}")
         return {}
     _, first, second = line[0].split()
-    tab.add("reconstruct", "twqd reconstruct, cold (fresh process, incl. imports)", wall, "s",
-            f"{example.name}; first main() {float(first):.1f} s")  # fmt: skip
-    tab.add("reconstruct", "twqd reconstruct, warm (second main() in process)", float(second), "s")
-    return {"cold": wall, "warm": float(second)}
+    tab.add("reconstruct", "twqd reconstruct, cold (fresh process: imports + first main())",
+            float(first), "s", f"{example.name}; the whole subprocess, both calls and "
+            f"interpreter start-up, took {wall:.1f} s")  # fmt: skip
+    tab.add("reconstruct", "twqd reconstruct, warm (second main() in process)", float(second), "s",
+            "fit + report + fit.png")  # fmt: skip
+    return {"cold": float(first), "warm": float(second)}
 
 
 # ---------------------------------------------------------------------------------------
@@ -511,7 +559,7 @@ def _cpu_model():
     return platform.processor() or "unknown"
 
 
-def evaluate_targets(tab, sim, peers, sweep_res, jac, mem, rec):
+def evaluate_targets(tab, sim, peers, sweep_res, jac, jac_rec, mem, rec):
     rows = []
 
     def row(key, measured, ok, gap=""):
@@ -530,15 +578,20 @@ def evaluate_targets(tab, sim, peers, sweep_res, jac, mem, rec):
             "" if best >= 800 else f"{800 / best:.1f}× short")  # fmt: skip
     else:
         row("t2", NA, None)
-    if 4 in jac:
+    if 4 in jac_rec or 4 in jac:
+        # the target is the reconstruction's residual Jacobian; the simulate-based residual
+        # (full Trajectory, fixed horizon) is reported beside it
+        r4 = jac_rec.get(4, jac.get(4))
         per = mem.get("nested")
         mem_ok = per is not None and per <= 2**20
-        row("t3", f"jacfwd 4 unknowns {jac[4]:.2f}× forward; reverse gradient "
+        row("t3", f"reconstruction jacfwd 4 unknowns {r4:.2f}× forward"
+            + (f" (simulate-based residual {jac[4]:.2f}×)" if 4 in jac else "")
+            + "; reverse gradient "
             + (f"{per / 2**20:.2f} MiB/scenario (nested checkpointing), "
                f"{mem.get('body', float('nan')) / 2**20:.2f} (body), "
                f"{mem.get('none', float('nan')) / 2**20:.1f} (none)" if per else "memory n/a"),
-            jac[4] <= 3 and mem_ok,
-            "" if jac[4] <= 3 else f"Jacobian {jac[4] / 3:.2f}× over")  # fmt: skip
+            False if r4 > 3 else (mem_ok if per is not None else None),
+            "" if r4 <= 3 else f"Jacobian {r4 / 3:.2f}× over")  # fmt: skip
     ok4 = sim["t_compile"] < 5 and not sim["recompiled"]
     row("t4", f"compile {sim['t_compile']:.2f} s; recompiled on new values: {sim['recompiled']}", ok4)
     if rec:
@@ -620,6 +673,7 @@ def main(argv=None):
     print("jacobians ...", flush=True)
     reverse = args.reverse or not args.quick
     jac = bench_jacobian(tab, args.quick, reverse)
+    jac_rec = bench_reconstruction_jacobian(tab, args.quick)
     print("memory ...", flush=True)
     if reverse:
         mem = bench_memory(tab, args.quick)
@@ -629,7 +683,7 @@ def main(argv=None):
                 "skipped: --quick without --reverse (each compile ≈ 50 s here)")
     print("reconstruct ...", flush=True)
     rec = bench_reconstruct(tab, args.quick)
-    targets = evaluate_targets(tab, sim, peers, sweep_res, jac, mem, rec)
+    targets = evaluate_targets(tab, sim, peers, sweep_res, jac, jac_rec, mem, rec)
     elapsed = time.perf_counter() - t0
     print()
     for key, text, measured, res, gap in targets:

@@ -294,12 +294,12 @@ def _assemble(theta, names, base, params, table):
     return man, p, table.replace(scale=scale)
 
 
-def _residuals_theta(theta, data, *, names, n_steps, axis_name=None):
+def _residuals_theta(theta, data, *, names, n_steps, axis_name=None, stage_loop=True):
     man, p, table = _assemble(theta, names, data["base"], data["params"], data["table"])
     f, info = simulate_marks(
         p, man, table, data["wheel"], data["lo"], data["hi"], dt=data["dt"], n_steps=n_steps,
-        axis_name=axis_name,
-    )
+        axis_name=axis_name, stage_loop=stage_loop,
+    )  # fmt: skip
     r, k = weighted_residuals(
         f, data["y"], data["sigma"], data["mask"], use_sigma=data["use_sigma"],
         relative=data["relative"], rel=data["rel"], floor=data["floor"],
@@ -531,10 +531,11 @@ class Problem:
                     max_iter=jnp.asarray(max_iter, jnp.int32), **upd)  # fmt: skip
 
     # pure functions of the physical unknowns (for tests, notebooks, the report)
-    def residuals(self, theta):
-        """Weighted residuals (m,) at physical unknowns ``theta`` (p,)."""
+    def residuals(self, theta, *, stage_loop=True):
+        """Weighted residuals (m,) at physical unknowns ``theta`` (p,); ``stage_loop`` as in
+        :func:`inverse.loss.simulate_marks` (same values to rounding)."""
         r, _ = _residuals_theta(jnp.asarray(theta, jnp.float64), self.data, names=self.names,
-                                n_steps=self.n_steps)  # fmt: skip
+                                n_steps=self.n_steps, stage_loop=stage_loop)  # fmt: skip
         return r[: self.m]  # (the guide rows are zero outside the first stage)
 
     def loss(self, theta):

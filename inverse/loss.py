@@ -49,7 +49,8 @@ DEFAULT_FLOOR = 0.02  # additive floor, fraction of the largest observed deposit
 TINY = 1e-300
 
 
-def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_name=None):
+def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_name=None,
+                   stage_loop=True):
     """Simulated mean deposit over each measurement cell, and run diagnostics.
 
     Args:
@@ -58,6 +59,9 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
         wheel: (M,) int wheel index per reading.  lo, hi: (M,) cell edges [m].
         dt: step [s] (traced scalar).  n_steps: number of steps (static, the horizon).
         axis_name: name of an enclosing ``vmap`` axis (the solver's starts), or None.
+        stage_loop: RK4 stages in an inner loop (one RHS copy in the program: ~3× faster
+            to compile under ``jacfwd``, what the solver uses) or inline (a faster
+            primal run; the benchmarks' forward baseline).
 
     The time loop is a ``lax.while_loop`` that ends at the horizon or once the stop latch
     has fallen below ``GATE_DONE`` (the vehicle is frozen: every later step would leave
@@ -87,8 +91,7 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
 
     def body(carry):
         k, state, path, dep = carry
-        # stage loop: one RHS copy in the program, ~3x faster jacfwd compile, same run time
-        new, aux = rk4_step(state, k * dt, dt, maneuver, params, table, stage_loop=True)
+        new, aux = rk4_step(state, k * dt, dt, maneuver, params, table, stage_loop=stage_loop)
         path = jax.lax.dynamic_update_index_in_dim(path, state.path, k, 0)
         dep = jax.lax.dynamic_update_index_in_dim(dep, aux["deposit"], k, 0)
         return k + 1, new, path, dep

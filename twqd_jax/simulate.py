@@ -13,6 +13,7 @@ from jax.flatten_util import ravel_pytree
 from ._pytree import field_names, pytree_dataclass
 from .friction import FrictionTable, build_friction_table
 from .vehicle import (
+    GATE_DONE,
     VehicleState,
     derivatives,
     initial_state,
@@ -173,25 +174,55 @@ def sideslip_series(u, v):
     return jnp.where(moving, jnp.abs(beta), 0.0)
 
 
+STEP_CHUNK = 50  # steps per block of the time loop; blocks after the stop are skipped
+
+
 def _simulate_impl(params, maneuver, table, dt, n_steps):
+    """The jitted body of :func:`simulate` (static ``n_steps``).
+
+    The time loop stores only the state per step (one packed row); the per-wheel
+    quantities of the series (forces, slips, μ, friction power, wear rate, deposit) are
+    those of the right-hand side at each stored state, recomputed after the loop in one
+    vectorised pass over all rows: the same numbers as the loop's own first RK4 stage,
+    without writing ~110 floats per step from inside the loop (≈ 2× faster).
+
+    The loop is a ``lax.scan`` over blocks of ``STEP_CHUNK`` steps, each a ``lax.cond``:
+    once the stop latch is below :data:`~twqd_jax.vehicle.GATE_DONE` the vehicle is
+    frozen and the remaining blocks only repeat the state (skipping the RK4 steps). Every
+    transformation passes through (jvp, vjp/grad, vmap; under ``vmap`` with a batched
+    latch the cond becomes a select and both branches run, so batches gain nothing).
+    """
     if table is None:
         table = build_friction_table(params.road, params.rubber)
     s0 = initial_state(params, maneuver.v0)
+    _, unravel = ravel_pytree(s0)
+    n_blocks = -(-n_steps // STEP_CHUNK)
 
-    _, aux0 = derivatives(s0, jnp.zeros_like(dt), maneuver, params, table)
-    _, unravel = ravel_pytree(_series(s0, aux0))
+    def steps(state, k):
+        new, _ = rk4_step(state, k * dt, dt, maneuver, params, table)
+        if n_blocks * STEP_CHUNK != n_steps:  # the last block runs past n_steps: hold there
+            new = jax.tree_util.tree_map(lambda x, y: jnp.where(k < n_steps, x, y), new, state)
+        return new, ravel_pytree(state)[0]
 
-    def body(state, k):
-        t = k * dt
-        new, aux = rk4_step(state, t, dt, maneuver, params, table)
-        # one packed row per step: a single output buffer instead of 21 (≈ 1.7× faster)
-        return new, ravel_pytree(_series(state, aux))[0]
+    def block(state, b):
+        ks = b * STEP_CHUNK + jnp.arange(STEP_CHUNK, dtype=dt.dtype)
 
-    final, rows = jax.lax.scan(body, s0, jnp.arange(n_steps, dtype=dt.dtype))
-    _, aux_end = derivatives(final, n_steps * dt, maneuver, params, table)
-    rows = jnp.concatenate([rows, ravel_pytree(_series(final, aux_end))[0][None]])
-    series = jax.vmap(unravel)(rows)
+        def run(st):
+            return jax.lax.scan(steps, st, ks)
+
+        def frozen(st):
+            row = ravel_pytree(st)[0]
+            return st, jnp.broadcast_to(row, (STEP_CHUNK,) + row.shape)
+
+        return jax.lax.cond(state.gate > GATE_DONE, run, frozen, state)
+
+    final, rows = jax.lax.scan(block, s0, jnp.arange(n_blocks, dtype=dt.dtype))
+    rows = rows.reshape(-1, rows.shape[-1])[:n_steps]
+    rows = jnp.concatenate([rows, ravel_pytree(final)[0][None]])
+    states = jax.vmap(unravel)(rows)
     t = jnp.arange(n_steps + 1, dtype=dt.dtype) * dt
+    _, aux = jax.vmap(lambda s, tk: derivatives(s, tk, maneuver, params, table))(states, t)
+    series = _series(states, aux)
     beta = sideslip_series(series["u"], series["v"])
     max_sideslip = jnp.max(beta)
     spun = (jnp.max(jnp.abs(series["yaw"])) > SPIN_YAW) | (max_sideslip > SPIN_SIDESLIP)
