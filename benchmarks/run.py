@@ -35,6 +35,8 @@ import numpy as np  # noqa: E402
 
 import twqd_jax as tj  # noqa: E402
 from twqd_jax.simulate import _as_dtype, _simulate_impl, _simulate_jit, friction_table  # noqa: E402
+from twqd_jax.simulate import STEP_CHUNK  # noqa: E402
+from twqd_jax.vehicle import GATE_DONE  # noqa: E402
 from twqd_jax.simulate import rk4_step  # noqa: E402
 from twqd_jax.vehicle import derivatives, initial_state  # noqa: E402
 
@@ -135,8 +137,14 @@ def bench_simulate(tab, quick):
     tab.add("simulate", "compile (lower + compile), 6000 steps", t_compile, "s")
     tab.add("simulate", "run, paper case 20 m/s, 1 ms, 6 s horizon", t_run * 1e3, "ms",
             "full Trajectory stored")  # fmt: skip
-    tab.add("simulate", "per RK4 step", t_run / N_STEPS * 1e6, "µs")
-    tab.add("simulate", "per right-hand-side evaluation", t_run / N_STEPS / 4 * 1e6, "µs")
+    # steps actually integrated: blocks of STEP_CHUNK until the latch is below GATE_DONE
+    traj = compiled(params, man, table, dt)
+    moving = int(np.sum(np.asarray(traj.moving) > GATE_DONE))  # rows before the latch closed
+    n_run = min(N_STEPS, STEP_CHUNK * math.ceil(moving / STEP_CHUNK))
+    tab.add("simulate", "steps integrated (the blocks after the stop are skipped)", n_run, "",
+            f"of {N_STEPS}; stop at {float(traj.stop_time):.2f} s")  # fmt: skip
+    tab.add("simulate", "per RK4 step", t_run / n_run * 1e6, "µs", "run / steps integrated")
+    tab.add("simulate", "per right-hand-side evaluation", t_run / n_run / 4 * 1e6, "µs")
     t_api = median_time(lambda: tj.simulate(tj.default_params(), tj.Maneuver(**PAPER),
                                             duration=DURATION))  # fmt: skip
     tab.add("simulate", "public simulate() call incl. boundary checks", t_api * 1e3, "ms")
