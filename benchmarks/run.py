@@ -396,8 +396,8 @@ def bench_reconstruction_jacobian(tab, quick):
 
 def bench_jacobian(tab, quick, reverse=True):
     note = ("own residual (deposit along the marks + stopping distance vs synthetic "
-            "observations, through simulate); the reconstruction's own Jacobian is timed "
-            "inside twqd reconstruct below")  # fmt: skip
+            "observations, through simulate); the reconstruction's own residuals are the "
+            "'reconstruction residual' rows")  # fmt: skip
     out = {}
     for k in (4,) if quick else (3, 4):
         residual, theta = _residual_fn(k)

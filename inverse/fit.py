@@ -107,8 +107,11 @@ class Reconstruction:
         relative: relative mode.  observation: the :class:`MarkObservation` fitted.
         params: the parameters with the fitted friction scale.
         uncertainty: the full :class:`~inverse.uncertainty.Uncertainty`.
-        info: dict of diagnostics (``dt``, ``duration``, ``stopped``, ``wall_time_s``,
-            ``residual_variance``, ``noise_model``, ``at_bound``, warnings).
+        info: dict of diagnostics (``dt``, ``duration``, ``n_steps`` (the horizon in
+            steps), ``steps_integrated`` (steps the final evaluation's time loop ran: it
+            ends when the last start's vehicle has stopped), ``stopped``,
+            ``wall_time_s``, ``residual_variance``, ``noise_model``, ``at_bound``,
+            warnings).
     """
 
     estimate: tj.Maneuver
@@ -744,6 +747,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     ]
     info = dict(
         dt=prob.dt, duration=prob.duration, n_steps=prob.n_steps, best_start=best,
+        steps_integrated=int(out["aux"]["steps"][best]),
         stopped=gate_end < 0.5, residual_variance=float(s2), dof=int(dof),
         noise_model="sigma column" if obs.sigma is not None else f"rel={rel}, floor={floor}",
         at_bound=at_bound, warnings=warnings, solver_time_s=t_solve,

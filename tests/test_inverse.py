@@ -57,6 +57,12 @@ def test_noise_free_recovery_paper_case(clean_fit, clean):
     assert float(rec.estimate.steering_wheel_angle) == -1.5  # known value kept
     assert rec.residuals.shape == (clean.n,)
     assert rec.identifiability["poorly_determined"] == []
+    # the time loop ends at the stop (~2 s for these ~24 m marks), not at the horizon, and
+    # within a few tenths of a second of the fitted stop (the latch decay)
+    steps, dt = rec.info["steps_integrated"], rec.info["dt"]
+    assert steps < rec.info["n_steps"]
+    stop = tj.simulate(rec.params, rec.estimate, dt=dt).stop_time
+    assert float(stop) < steps * dt < float(stop) + 1.0
 
 
 def test_relative_mode_recovers_v0(clean, params):
