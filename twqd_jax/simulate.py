@@ -355,10 +355,12 @@ def n_steps_for(duration, dt) -> int:
 def simulate(params, maneuver: Maneuver, *, dt: float = 1e-3, duration=None) -> Trajectory:
     """Simulate one manoeuvre from brake/steer onset to rest with fixed-step RK4.
 
-    The loop is one ``jax.lax.scan`` of static length ``ceil(duration/dt)``; a smooth gate
-    on the speed √(u² + v²) freezes the vehicle below ``params.vehicle.v_stop`` (0.1 m/s),
-    so shapes stay static and the stop time and distance are differentiable. Jitted: new
-    parameter or manoeuvre values of the same shapes reuse the compiled loop.
+    The loop is a ``jax.lax.scan`` of static length ``ceil(duration/dt)`` steps; a smooth
+    one-way gate on the speed √(u² + v²) freezes the vehicle below
+    ``params.vehicle.v_stop`` (0.1 m/s), so shapes stay static and the stop time and
+    distance are differentiable; blocks of steps after the vehicle is frozen are skipped
+    (see ``_simulate_impl``), so a long horizon costs little. Jitted: new parameter or
+    manoeuvre values of the same shapes reuse the compiled loop.
 
     Args:
         params: :class:`~twqd_jax.Params` (e.g. :func:`~twqd_jax.default_params`).
