@@ -47,6 +47,9 @@ from .observations import cell_means
 DEFAULT_REL = 0.05  # multiplicative part of the noise model (relative std of a reading)
 DEFAULT_FLOOR = 0.02  # additive floor, fraction of the largest observed deposit
 TINY = 1e-300
+# state leaves the marks do not depend on: not integrated in the fit's time loop
+HELD = ("x", "y", "yaw", "wear", "distance", "moving_time", "e_brake", "e_roll", "e_aero",
+        "e_damp", "e_fric", "e_nc")
 
 
 def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_name=None,
@@ -91,7 +94,8 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
 
     def body(carry):
         k, state, path, dep = carry
-        new, aux = rk4_step(state, k * dt, dt, maneuver, params, table, stage_loop=stage_loop)
+        new, aux = rk4_step(state, k * dt, dt, maneuver, params, table, stage_loop=stage_loop,
+                            hold=HELD)
         path = jax.lax.dynamic_update_index_in_dim(path, state.path, k, 0)
         dep = jax.lax.dynamic_update_index_in_dim(dep, aux["deposit"], k, 0)
         return k + 1, new, path, dep

@@ -115,19 +115,32 @@ def _tree_axpy(a, x, y):
     return jax.tree_util.tree_map(lambda xi, yi: yi + a * xi, x, y)
 
 
+def _held(rates, hold):
+    """``rates`` with the leaves named in ``hold`` set to zero (not integrated)."""
+    if not hold:
+        return rates
+    return rates.replace(**{name: jnp.zeros_like(getattr(rates, name)) for name in hold})
+
+
 RK4_NODES = (0.0, 0.5, 0.5, 1.0)  # classical RK4: stage times as fractions of dt
 RK4_WEIGHTS = (1 / 6, 1 / 3, 1 / 3, 1 / 6)
 
 
-def rk4_step(state, t, dt, maneuver, params, table, *, stage_loop: bool = False):
+def rk4_step(state, t, dt, maneuver, params, table, *, stage_loop: bool = False, hold=()):
     """One classical RK4 step of size ``dt`` [s]; returns (new state, aux at ``state``).
 
     The stop latch ``state.gate`` is held over the step and advanced after it.
 
     ``stage_loop=True`` runs the four stages in an inner ``lax.scan`` (one copy of the
     right-hand side in the compiled program instead of four): same result to rounding,
-    about 3× faster to compile under ``jax.jacfwd`` at the same run time, but about 2×
-    slower to run without derivatives. The inverse problem uses it; ``simulate`` does not.
+    2–3× faster to compile under ``jax.jacfwd`` but ~1.5× slower to run there, and 3–4×
+    slower without derivatives (benchmarks/RESULTS.md). The inverse problem uses it for its
+    compile time; ``simulate`` does not.
+
+    ``hold``: names of state leaves not integrated (held at their value, their rates not
+    computed), for callers that read none of them: the inverse problem holds the position,
+    heading, wear and energy integrals, which the deposit along the marks does not depend
+    on, and XLA then drops their part of every stage.
     """
     if stage_loop:
         nodes = jnp.asarray(RK4_NODES, dt.dtype)
@@ -142,14 +155,19 @@ def rk4_step(state, t, dt, maneuver, params, table, *, stage_loop: bool = False)
             k, aux = derivatives(
                 _tree_axpy(c * dt, k_prev, state), t + c * dt, maneuver, params, table
             )
+            k = _held(k, hold)
             return (k, _tree_axpy(w * dt, k, acc)), aux
 
         (_, new), auxs = jax.lax.scan(stage, (k0, state), (nodes, weights))
         return update_stop_gate(new, params, dt), jax.tree_util.tree_map(lambda a: a[0], auxs)
     k1, aux = derivatives(state, t, maneuver, params, table)
+    k1 = _held(k1, hold)
     k2, _ = derivatives(_tree_axpy(0.5 * dt, k1, state), t + 0.5 * dt, maneuver, params, table)
+    k2 = _held(k2, hold)
     k3, _ = derivatives(_tree_axpy(0.5 * dt, k2, state), t + 0.5 * dt, maneuver, params, table)
+    k3 = _held(k3, hold)
     k4, _ = derivatives(_tree_axpy(dt, k3, state), t + dt, maneuver, params, table)
+    k4 = _held(k4, hold)
     new = jax.tree_util.tree_map(
         lambda s, a, b, c, d: s + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d), state, k1, k2, k3, k4
     )
