@@ -263,6 +263,13 @@ def _to_z(theta, lo, hi):
     return np.log(x) - np.log1p(-x)
 
 
+def _sigmoid_np(z):
+    """Logistic function in NumPy without overflow for a start driven far past a bound."""
+    z = np.asarray(z, float)
+    e = np.exp(-np.abs(z))
+    return np.where(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
+
+
 def _theta(z, lo, hi):
     return lo + (hi - lo) * jax.nn.sigmoid(z)
 
@@ -570,7 +577,7 @@ class Problem:
         theta = np.atleast_2d(np.asarray(theta, float))
         out = self.solve(theta, max_iter=0, guide_iter=0)
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
-        sig = 1.0 / (1.0 + np.exp(-out["z"]))
+        sig = _sigmoid_np(out["z"])
         g_z = np.einsum("smp,sm->sp", out["J"], out["r"])
         return out["phi"], g_z / ((hi - lo) * sig * (1.0 - sig))
 
@@ -597,7 +604,7 @@ class Problem:
         out = jax.tree_util.tree_map(np.asarray, out)
         out["it_guide"] = it1
         out["it"] = out["it"] + it1
-        out["theta"] = lo + (hi - lo) / (1.0 + np.exp(-out["z"]))
+        out["theta"] = lo + (hi - lo) * _sigmoid_np(out["z"])
         return out
 
 
@@ -702,7 +709,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     best = _best(out)
     theta = out["theta"][best]
     lo, hi = prob.bounds[:, 0], prob.bounds[:, 1]
-    sig = 1.0 / (1.0 + np.exp(-out["z"][best]))
+    sig = _sigmoid_np(out["z"][best])
     dtheta_dz = (hi - lo) * sig * (1.0 - sig)
     warnings = []
     at_bound = [n for n, x in zip(names, sig) if x < 1e-6 or x > 1 - 1e-6]
