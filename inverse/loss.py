@@ -39,8 +39,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from twqd_jax.simulate import rk4_step
-from twqd_jax.vehicle import GATE_DONE, initial_state
+from twqd_jax.simulate import carry_anchor, rk4_step, still_moving
+from twqd_jax.vehicle import initial_state
 
 from .observations import cell_means
 
@@ -79,18 +79,12 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
         (f, info): ``f`` (M,) cell means [kg/m]; ``info`` dict with ``gate`` (the stop
         latch at the end of the loop, ≈0 once stopped) and ``path_end`` (4,) [m].
     """
-    # every carry leaf depends on the unknowns (0·anchor), so jvp and vmap find the loop's
-    # tangent and batch structure in one pass instead of re-tracing the RHS to a fixpoint
-    anchor = 0.0 * (sum(jax.tree_util.tree_leaves(maneuver)) + table.scale)
+    anchor = carry_anchor(maneuver, table)
     s0 = jax.tree_util.tree_map(lambda x: x + anchor, initial_state(params, maneuver.v0))
     buf = jnp.zeros((n_steps + 1,) + jnp.shape(s0.path), s0.path.dtype) + anchor
 
     def running(carry):
-        k, state, _, _ = carry
-        moving = (state.gate > GATE_DONE).astype(jnp.int32)  # a NaN run counts as done
-        if axis_name is not None:
-            moving = jax.lax.pmax(moving, axis_name)
-        return (k < n_steps) & (moving > 0)
+        return (carry[0] < n_steps) & still_moving(carry[1], axis_name)
 
     def body(carry):
         k, state, path, dep = carry

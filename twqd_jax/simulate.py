@@ -192,6 +192,25 @@ def sideslip_series(u, v):
     return jnp.where(moving, jnp.abs(beta), 0.0)
 
 
+def still_moving(state, axis_name=None):
+    """Whether a time loop must go on: the stop latch is above
+    :data:`~twqd_jax.vehicle.GATE_DONE` (a NaN run counts as stopped). With ``axis_name``
+    (an enclosing ``vmap`` axis) the answer is shared by the batch — true while any member
+    moves — so a ``while_loop`` under that vmap keeps one unbatched trip count."""
+    moving = (state.gate > GATE_DONE).astype(jnp.int32)
+    if axis_name is not None:
+        moving = jax.lax.pmax(moving, axis_name)
+    return moving > 0
+
+
+def carry_anchor(maneuver, table):
+    """A zero that depends on every manoeuvre field and the friction scale. Added to a
+    time loop's initial carry, it gives every leaf the tangent and batch structure it will
+    have after one step, so ``jvp``/``vmap`` of nested loops need no fixpoint re-traces of
+    the right-hand side (tracing the reconstruction's solver: 6.4 → 1.0 s)."""
+    return 0.0 * (sum(jax.tree_util.tree_leaves(maneuver)) + table.scale)
+
+
 STEP_CHUNK = 50  # steps per block of the time loop; blocks after the stop are skipped
 
 
@@ -232,7 +251,7 @@ def _simulate_impl(params, maneuver, table, dt, n_steps):
             row = ravel_pytree(st)[0]
             return st, jnp.broadcast_to(row, (STEP_CHUNK,) + row.shape)
 
-        return jax.lax.cond(state.gate > GATE_DONE, run, frozen, state)
+        return jax.lax.cond(still_moving(state), run, frozen, state)
 
     final, rows = jax.lax.scan(block, s0, jnp.arange(n_blocks, dtype=dt.dtype))
     rows = rows.reshape(-1, rows.shape[-1])[:n_steps]

@@ -42,6 +42,7 @@ from .simulate import (
     SPIN_YAW,
     Maneuver,
     _simulate_impl,
+    carry_anchor,
     check_dt,
     check_maneuver,
     friction_table,
@@ -49,9 +50,10 @@ from .simulate import (
     n_steps_for,
     rk4_step,
     sideslip_series,
+    still_moving,
     stop_time_estimates,
 )
-from .vehicle import GATE_DONE, initial_state
+from .vehicle import initial_state
 from .wear import DIFFERENCES, WHEELS, differences
 
 KG_TO_MG = 1e6
@@ -170,20 +172,13 @@ def summary_run(params, maneuver, table, dt, n_steps: int, *, axis_name=None) ->
     Returns:
         :class:`ScenarioSummary`.
     """
-    s0 = initial_state(params, maneuver.v0)
-    # every carry leaf depends on the inputs (0·anchor): jvp/vmap then find the loop's
-    # tangent and batch structure in one pass, without re-tracing the RHS to a fixpoint
-    anchor = 0.0 * (sum(jax.tree_util.tree_leaves(maneuver)) + table.scale)
-    s0 = jax.tree_util.tree_map(lambda x: x + anchor, s0)
+    anchor = carry_anchor(maneuver, table)
+    s0 = jax.tree_util.tree_map(lambda x: x + anchor, initial_state(params, maneuver.v0))
     z = jnp.zeros_like(s0.u) + anchor
     carry0 = (jnp.asarray(0, jnp.int32), s0, jnp.zeros((4,), z.dtype) + anchor, z, z, z, z)
 
     def running(carry):
-        k, state = carry[0], carry[1]
-        moving = (state.gate > GATE_DONE).astype(jnp.int32)  # a NaN run counts as done
-        if axis_name is not None:
-            moving = jax.lax.pmax(moving, axis_name)
-        return (k < n_steps) & (moving > 0)
+        return (carry[0] < n_steps) & still_moving(carry[1], axis_name)
 
     def body(carry):
         k, state, mdiff, peak_abs_r, peak_r, max_beta, max_yaw = carry
