@@ -13,8 +13,9 @@ classic skid-to-stop formula alongside (docs/model.md §8)::
 
 Modules, each importing only those above it: :mod:`~inverse._observations` (mark files,
 synthetic marks, the observation operator), :mod:`~inverse._baseline` (skid formulas),
-:mod:`~inverse._loss` (forward model and noise model), :mod:`~inverse._problem` (unknowns,
-bounds, data arrays, residuals), :mod:`~inverse._solver` (multi-start Levenberg–Marquardt
+:mod:`~inverse._loss` (forward model and noise model), :mod:`~inverse._priors` (uncertain
+inputs as priors), :mod:`~inverse._problem` (unknowns, bounds, data arrays, residuals),
+:mod:`~inverse._diagnostics` (does the model explain the marks?), :mod:`~inverse._solver` (multi-start Levenberg–Marquardt
 on :func:`twqd_jax.lm_step`, start design), :mod:`~inverse._result` (the
 :class:`Reconstruction` and its JSON), :mod:`~inverse._report` (table, plot),
 :mod:`~inverse._reconstruct` (:func:`reconstruct`). Only :mod:`twqd_jax`'s public names
@@ -33,18 +34,27 @@ from ._baseline import (
     skid_to_stop_speed,
 )
 from ._observations import DEFAULT_DT, WHEELS, MarkObservation, load_marks, synthesize
-from ._problem import DEFAULT_BOUNDS, DEFAULT_UNKNOWNS, UNITS, UNKNOWN_NAMES, Problem
+from ._priors import DEFAULT_PRIORS, P_REF, Prior
+from ._problem import DEFAULT_BOUNDS, DEFAULT_UNKNOWNS, ENDS, UNITS, UNKNOWN_NAMES, Problem
 from ._reconstruct import reconstruct
-from ._report import format_table, plot_fit
+from ._report import format_budget, format_table, plot_fit
 from ._result import Reconstruction
 
 EXAMPLE_MARKS = str(_files(__name__) / "data" / "example_marks.csv")
 """Path of the example mark file shipped with the package (``twqd reconstruct`` default)."""
+EXAMPLE_IMPACT_MARKS = str(_files(__name__) / "data" / "example_impact_marks.csv")
+"""Path of the shipped example whose marks end at an impact (``--end impact``)."""
 
 __all__ = [
     "DEFAULT_BOUNDS",
     "DEFAULT_DT",
+    "DEFAULT_PRIORS",
+    "ENDS",
+    "P_REF",
+    "Prior",
+    "format_budget",
     "DEFAULT_UNKNOWNS",
+    "EXAMPLE_IMPACT_MARKS",
     "EXAMPLE_MARKS",
     "UNITS",
     "UNKNOWN_NAMES",

@@ -36,6 +36,7 @@ eliminated scale (one degree of freedom is deducted from the residual variance).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 import twqd_jax as tj
@@ -51,7 +52,7 @@ HELD = ("x", "y", "yaw", "wear", "distance", "moving_time", "e_brake", "e_roll",
 
 
 def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_name=None,
-                   stage_loop=True):
+                   stage_loop=True, impact_at=None, seen=None, anchor=0.0):
     """Simulated mean deposit over each measurement cell, and run diagnostics.
 
     Args:
@@ -63,6 +64,13 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
         stage_loop: RK4 stages in an inner loop (one RHS copy in the program: ~3× faster
             to compile under ``jacfwd``, what the solver uses) or inline (a faster
             primal run; the benchmarks' forward baseline).
+        impact_at: distance of the point of impact along the path [m] (traced), or None
+            (the marks end at rest). The vehicle is frozen at the first step whose state
+            has passed it on the longest observed wheel path (an event of the step, per
+            start, so the starts keep one shared trip count) and the loop ends there.
+        seen: (4,) 1 for an observed wheel (with ``impact_at``).
+        anchor: a zero that depends on every fitted input (:func:`twqd_jax.carry_anchor`
+            and any fitted parameter leaf).
 
     The time loop is a ``lax.while_loop`` that ends at the horizon or once the stop latch
     has fallen below ``GATE_DONE`` (the vehicle is frozen: every later step would leave
@@ -75,18 +83,35 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
 
     Returns:
         (f, info): ``f`` (M,) cell means [kg/m]; ``info`` dict with ``gate`` (the stop
-        latch at the end of the loop, ≈0 once stopped) and ``path_end`` (4,) [m].
+        latch at the end of the loop, ≈0 once stopped), ``path_end`` (4,) [m], ``steps``
+        and ``speed_end`` (the speed at the end of the loop [m/s]: at the point of impact
+        to within one step's travel, or ≈0 at rest).
     """
     step = tj.model_step(maneuver, params, table, stage_loop=stage_loop, hold=HELD)
+    stop_when = None
+    if impact_at is not None:
+        model = step
+
+        def passed(state):
+            return jnp.max(jnp.where(seen > 0, state.path, 0.0)) >= impact_at
+
+        def step(state, t, dt):
+            new, aux = model(state, t, dt)
+            hit = passed(state)
+            return jax.tree_util.tree_map(lambda a, b: jnp.where(hit, a, b), state, new), aux
+
+        stop_when = passed
     final, _, (path, dep), k_end = tj.run_steps(
         step, tj.initial_state(params, maneuver.v0), n_steps, dt, moving=tj.still_moving,
         record=lambda state, aux: (state.path, aux["deposit"]),
         # after the last step the vehicle stands still: path held, no further deposit
         tail=lambda state: (state.path, jnp.zeros_like(state.path)),
-        axis_name=axis_name, anchor=tj.carry_anchor(maneuver, table),
+        stop_when=stop_when, axis_name=axis_name,
+        anchor=tj.carry_anchor(maneuver, table) + anchor,
     )  # fmt: skip
     f = cell_means(path, dep, wheel, lo, hi)
-    return f, dict(gate=final.gate, path_end=final.path, steps=k_end)
+    speed = jnp.sqrt(final.u**2 + final.v**2 + 1e-12)
+    return f, dict(gate=final.gate, path_end=final.path, steps=k_end, speed_end=speed)
 
 
 def vst(x, rel, a):
@@ -118,3 +143,32 @@ def weighted_residuals(f, y, sigma, mask, *, use_sigma, relative, rel, floor):
     r_vst = vst(y, rel, a) - vst(k * f, rel, a)
     r = jnp.where(use_sigma, r_sig, r_vst) * mask
     return r, k
+
+
+def whiten(r, prev, has_prev, rho):
+    """AR(1) whitening of residuals along each wheel's mark, shape (M,).
+
+    With reading errors e_i = ρ e_{i−1} + innovation (ρ the correlation of neighbouring
+    readings of one wheel), the innovations (r_i − ρ r_{i−1}) / √(1 − ρ²) (the first
+    reading of a wheel as it is) are independent with the variance of r: a least-squares
+    fit on them is generalised least squares with the AR(1) covariance, so correlated
+    errors do not shrink the interval (docs/model.md §8.14).
+
+    Args:
+        r: (M,) residuals.  prev: (M,) index of the previous reading of the same wheel.
+        has_prev: (M,) 1 where there is one, else 0.  rho: ρ in [0, 1).
+    """
+    rp = rho * has_prev
+    return (r - rp * r[prev]) / jnp.sqrt(1.0 - rp * rp)
+
+
+def ar1_estimate(r, prev, has_prev) -> float:
+    """Lag-one correlation of the residuals of neighbouring readings (NumPy; 0 if there
+    are none): Σ r_i r_{i−1} / Σ r_i² over the pairs within a wheel."""
+    import numpy as np
+
+    r = np.asarray(r, float)
+    sel = np.asarray(has_prev, float) > 0
+    num = float(np.sum(r[sel] * r[np.asarray(prev)[sel]]))
+    den = float(np.sum(r[sel] ** 2))
+    return num / den if den > 0 else 0.0

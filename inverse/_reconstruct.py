@@ -2,40 +2,129 @@
 
 The entry point :func:`reconstruct` (docs/model.md §8): set up the :class:`Problem`, seed
 the starts, run the solver (:mod:`inverse._solver`), redo it with a longer observation
-horizon if the fitted vehicle had not stopped, and report the best start with its
-Gauss–Newton uncertainty (:func:`twqd_jax.gauss_newton_uncertainty`) and the skid-formula
-baseline.
+horizon if the fitted vehicle had not stopped, refit with the noise level and the AR(1)
+correlation estimated from the residuals (:mod:`inverse._diagnostics`), and report the
+best start with its Gauss–Newton (Laplace) uncertainty marginal over the priors
+(:func:`twqd_jax.gauss_newton_uncertainty`), the uncertainty budget, the misfit verdict
+and the skid-formula baseline.
 """
 
 from __future__ import annotations
 
 import time
 
+import jax
 import numpy as np
 
 import twqd_jax as tj
 
+from ._diagnostics import ar1_whiten_np, misfit, significant_rho
 from ._loss import DEFAULT_FLOOR, DEFAULT_REL
 from ._observations import DEFAULT_DT
-from ._problem import DEFAULT_UNKNOWNS, FRICTION_SCALE, Problem, dtheta_dz, sigmoid_np
+from ._priors import IMPACT_SPEED
+from ._problem import DEFAULT_UNKNOWNS, FRICTION_SCALE, Problem, _assemble, dtheta_dz, \
+    sigmoid_np, theta_from_z
 from ._result import Reconstruction
 from ._solver import MAX_ITER, best_start, problem_starts, solve
 
 MAX_HORIZON = 150.0  # s: the observation horizon is doubled at most up to this
+NOISE_REFITS = 3  # refits with the estimated noise level and correlation, at most
+Z95 = 1.959963984540054
+NOISE = "measurement noise"
 
 
 def _short(prob, out, best) -> bool:
     """Whether the best start's vehicle neither stopped nor passed the last reading."""
-    if float(out["aux"]["gate"][best]) < 0.5:
+    if prob.impact or float(out["aux"]["gate"][best]) < 0.5:
         return False
     path_end = out["aux"]["path_end"][best][np.unique(prob.obs.wheel)]
     return bool(np.min(path_end) < np.max(prob.obs.cell_edges()[1]))
 
 
+def _noise(prob, out, best, p):
+    """(s², ρ, whitened residuals, dof) of the best start's readings."""
+    m = prob.m
+    r = out["aux"]["r_data"][best][:m]
+    prev = np.asarray(prob.data["prev"])[:m]
+    has_prev = np.asarray(prob.data["has_prev"])[:m]
+    from ._loss import ar1_estimate
+
+    rho = significant_rho(ar1_estimate(r, prev, has_prev), int(has_prev.sum()))
+    e = ar1_whiten_np(r, prev, has_prev, rho)
+    dof = m - p - (1 if prob.relative else 0)
+    if dof <= 0:
+        raise ValueError(f"need more readings ({m}) than unknowns ({p}) to estimate the noise")
+    s2 = 1.0 if prob.obs.sigma is not None else float(e @ e) / dof
+    return s2, rho, e, dof
+
+
+def _budget(J_groups, cov, grad=None) -> dict:
+    """Share of the variance of each unknown (or of ``grad``·θ) from each row group:
+    C Hₖ C with C the covariance and Hₖ = JₖᵀJₖ, which sum to C (exact for the linearised
+    problem: C = C (Σₖ Hₖ) C)."""
+    C = np.asarray(cov)
+    if not np.all(np.isfinite(C)):
+        return {k: np.full(C.shape[0] if grad is None else 1, np.nan) for k in J_groups}
+    out = {}
+    for name, Jk in J_groups.items():
+        Hk = Jk.T @ Jk
+        if grad is None:
+            out[name] = np.diag(C @ Hk @ C)
+        else:
+            g = C @ grad
+            out[name] = np.array([float(g @ Hk @ g)])
+    total = sum(out.values())
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {k: np.where(total > 0, v / total, np.nan) for k, v in out.items()}
+
+
+def _params_at_means(prob):
+    """The caller's parameters with every nuisance leaf and the friction scale at its
+    prior mean (stage A of :func:`reconstruct`), by the fit's own assembly."""
+    theta = np.array([next((pr.mean for pr in prob.priors if pr.name == n), 0.5 * (lo + hi))
+                      for n, (lo, hi) in zip(prob.names, prob.bounds)])  # fmt: skip
+    _, params, _, _ = _assemble(theta, prob.names, prob.data)
+    return jax.tree_util.tree_map(np.asarray, params)
+
+
+def _stage_a_setup(prob, setup, known):
+    """Problem arguments of stage A: the caller's unknowns, a prior manoeuvre field or
+    friction scale that is not one of them known at its mean, only the priors on the
+    caller's unknowns (and the impact-speed prior, which stays)."""
+    known = dict(known or {})
+    priors = {}
+    for pr in prob.priors:
+        if pr.name in prob.primary:
+            priors[pr.name] = (pr.mean, pr.sd)
+        elif pr.name in tj.MANEUVER_TABLE or pr.name == FRICTION_SCALE:
+            known[pr.name] = pr.mean
+    return dict(setup, known=known, priors=priors, default_priors=False,
+                impact_speed=prob.impact_prior)
+
+
+def _identifiability(unc, prob, theta) -> dict:
+    """Identifiability of the caller's unknowns from their marginal covariance (the
+    nuisances integrated out): the verdict of :func:`twqd_jax.gauss_newton_uncertainty`
+    on the square root of the marginal information. A nuisance held by its prior is
+    expected and not reported; what the nuisances do to the unknowns is in their std."""
+    k = len(prob.primary)
+    C = np.asarray(unc.covariance)[:k, :k]
+    if not np.all(np.isfinite(C)):
+        return unc.identifiability
+    try:
+        L = np.linalg.cholesky(np.linalg.inv(C))
+    except np.linalg.LinAlgError:
+        return unc.identifiability
+    sub = tj.gauss_newton_uncertainty(L.T, np.zeros(k), prob.primary, theta[:k],
+                                      residual_variance=1.0)  # fmt: skip
+    return sub.identifiability
+
+
 def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=None,
                 relative=False, n_starts=8, seed=0, dt=DEFAULT_DT, max_iter=MAX_ITER,
                 rel=DEFAULT_REL, floor=DEFAULT_FLOOR, duration=None, pad_to=None,
-                progress=None) -> Reconstruction:  # fmt: skip
+                priors=None, default_priors=True, end="rest", impact_at=None,
+                impact_speed=None, progress=None) -> Reconstruction:  # fmt: skip
     """Reconstruct the manoeuvre (speed, braking, ...) that laid the observed marks.
 
     Args:
@@ -55,20 +144,37 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
             eliminated in closed form (:mod:`inverse._loss`).
         n_starts: number of starts (1–64), run together in one vmapped loop.
         seed: seed of the start design.
-        dt: RK4 step [s] (default 2 ms; synthesize with the same step for exact data).
+        dt: RK4 step [s] (default :data:`twqd_jax.DEFAULT_DT`, 5 ms).
         max_iter: iteration cap per start (1–1000).
         rel, floor: noise model (:mod:`inverse._loss`) when ``obs`` has no ``sigma``.
         duration: integration horizon [s] (default
             :func:`inverse._problem.observation_horizon`).
         pad_to: pad the readings to this many rows (default: a multiple of 64), so that
             files of different sizes share one compiled solver.
+        priors: dict name → (mean, sd) in SI units: uncertain inputs carried as priors
+            (:mod:`inverse._priors`): a parameter leaf (``m`` [kg], ``wear_b``, …),
+            ``mu_scale``, ``drag_factor`` (measured full-slide deceleration / g),
+            ``impact_speed`` [m/s] or a manoeuvre field that is not an unknown. It
+            updates :data:`inverse.DEFAULT_PRIORS`; a value ``None`` removes one.
+        default_priors: apply :data:`inverse.DEFAULT_PRIORS` (road friction, mass, wear
+            law). ``False``: only ``priors``; with none, the model parameters are taken as
+            exact and the result says so.
+        end: ``"rest"`` (the vehicle came to rest at the end of its marks) or
+            ``"impact"`` (it reached the point of impact still moving).
+        impact_at: distance of the impact along the path from the braking onset [m]
+            (default: the end of the longest mark); readings past it are not compared.
+        impact_speed: (mean, sd) of the speed at the impact [m/s], a prior from a
+            momentum or crush analysis (end="impact" only).
         progress: optional callable taking one string per stage (the CLI prints them).
 
     Returns:
-        :class:`Reconstruction`.
+        :class:`Reconstruction`: ``unknowns`` lists every fitted name, nuisances and (at
+        an impact) the derived ``impact_speed`` included; ``budget`` splits each
+        variance into measurement noise and each prior.
 
     Raises:
-        ValueError: bad unknowns, known values, bounds or settings, naming the argument.
+        ValueError: bad unknowns, known values, bounds, priors or settings, naming the
+            argument.
 
     Example:
         >>> import numpy as np, twqd_jax as tj, inverse  # doctest: +SKIP
@@ -84,99 +190,220 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     if not (isinstance(max_iter, (int, np.integer)) and 1 <= max_iter <= 1000):
         raise ValueError(f"max_iter must be an integer in 1..1000, got {max_iter!r}")
     setup = dict(unknowns=unknowns, known=known, bounds=bounds, relative=relative, dt=dt,
-                 rel=rel, floor=floor, pad_to=pad_to)  # fmt: skip
+                 rel=rel, floor=floor, pad_to=pad_to, priors=priors,
+                 default_priors=default_priors, end=end, impact_at=impact_at,
+                 impact_speed=impact_speed)  # fmt: skip
     prob = Problem(obs, params, duration=duration, **setup)
     names, p = prob.names, len(prob.names)
+    where = (f"marks end at an impact {prob.impact_at:.2f} m from the braking onset"
+             + (f" ({prob.n_dropped} readings past it not compared)" if prob.n_dropped else "")
+             if prob.impact else "marks end at rest")  # fmt: skip
     say(
-        f"{obs.n} readings on {', '.join(obs.wheels)}; longest mark {prob.skid_distance:.2f} m; "
-        f"skid formula v0 = {prob.v_skid:.2f} m/s (mu = {prob.mu_skid:.3f})"
+        f"{prob.obs.n} readings on {', '.join(prob.obs.wheels)}; longest mark "
+        f"{prob.skid_distance:.2f} m; {where}; skid formula v0 = {prob.v_skid:.2f} m/s "
+        f"(mu = {prob.mu_skid:.3f})"
     )
-    theta0 = problem_starts(prob, int(n_starts), int(seed))
+    for pr in prob.priors:
+        say(f"prior: {pr.describe()}")
+    # stage A: the caller's unknowns from every start, the nuisances at their prior means
+    nuis = [n for n in names if n not in prob.primary]
+    setup_a = setup
+    if nuis:
+        setup_a = _stage_a_setup(prob, setup, known)
+        params_a = _params_at_means(prob)
+    else:
+        params_a = params
+    prob_a = Problem(obs, params_a, duration=duration, **setup_a) if nuis else prob
+    theta0 = problem_starts(prob_a, int(n_starts), int(seed))
     say(
-        f"fitting {', '.join(names)} from {n_starts} starts "
-        f"(horizon {prob.duration:g} s, dt {prob.dt:g} s, {prob.n_steps} steps; "
+        f"fitting {', '.join(prob_a.names)} from {n_starts} starts "
+        f"(horizon {prob_a.duration:g} s, dt {prob_a.dt:g} s, {prob_a.n_steps} steps; "
         f"the first call compiles the solver)"
     )
     t0 = time.perf_counter()
-    out = solve(prob, theta0, max_iter=max_iter)
+    out = solve(prob_a, theta0, max_iter=max_iter)
     for _ in range(3):
-        if not _short(prob, out, best_start(out)) or prob.duration >= MAX_HORIZON:
+        if not _short(prob_a, out, best_start(out)) or prob_a.duration >= MAX_HORIZON:
             break
-        prob = Problem(obs, params, duration=2.0 * prob.duration, **setup)
-        say(f"the fitted vehicle had not stopped: refitting with a {prob.duration:g} s horizon")
-        out = solve(prob, theta0, max_iter=max_iter)
-    t_solve = time.perf_counter() - t0
+        prob_a = Problem(obs, params_a, duration=2.0 * prob_a.duration, **setup_a)
+        say(f"the fitted vehicle had not stopped: refitting with a {prob_a.duration:g} s horizon")
+        out = solve(prob_a, theta0, max_iter=max_iter)
+    out_a = out
     results = [tj.LMResult(int(c)).name.lower() for c in out["result"]]
     for i in range(int(n_starts)):
-        vals = ", ".join(f"{n}={out['theta'][i, j]:.4g}" for j, n in enumerate(names))
+        vals = ", ".join(f"{n}={out['theta'][i, j]:.4g}" for j, n in enumerate(prob_a.names))
         say(
             f"  start {i + 1}: {out['it'][i]:3d} iterations, "
             f"{'converged' if out['converged'][i] else 'NOT converged'} ({results[i]}), "
             f"loss {out['loss'][i]:.6g}: {vals}"
         )
+    # stage B: every unknown, nuisances included, from stage A's best start, with the
+    # noise level and AR(1) correlation of the residuals: they set the weight of the
+    # readings against the priors, and correlated errors must not count as independent
+    # evidence; refit until they are stable
+    s2_used, rho_used = 1.0, 0.0
+    if nuis:
+        if prob_a.duration != prob.duration:
+            prob = Problem(obs, params, duration=prob_a.duration, **setup)
+        s2_used, rho_used, _, _ = _noise(prob_a, out, best_start(out), len(prob_a.names))
+        th = out["theta"][best_start(out)]
+        theta_b = np.array([th[prob_a.names.index(n)] if n in prob_a.names else
+                            next(pr.mean for pr in prob.priors if pr.name == n) for n in names])  # fmt: skip
+        say(f"adding the nuisances {', '.join(nuis)} from the best start (noise level "
+            f"s2 = {s2_used:.3g}, AR(1) rho = {rho_used:.2f})")  # fmt: skip
+        out = solve(prob, theta_b[None, :], max_iter=max_iter, guide_iter=0,
+                    data=prob.with_noise(s2_used, rho_used))  # fmt: skip
+    for _ in range(NOISE_REFITS):
+        s2, rho, _, _ = _noise(prob, out, best_start(out), p)
+        stable = abs(rho - rho_used) < 0.02 and (not prob.priors or abs(s2 / s2_used - 1) < 0.1)
+        if stable:
+            break
+        say(f"refitting with the residuals' noise level s2 = {s2:.3g} and AR(1) rho = {rho:.2f}")
+        z0 = out["z"][best_start(out)][None, :]
+        if not nuis:  # every start from the best point: they agree at once (one compile)
+            z0 = np.repeat(z0, int(n_starts), axis=0)
+        out = solve(prob, None, max_iter=max_iter, guide_iter=0,
+                    data=prob.with_noise(s2, rho), z0=z0)  # fmt: skip
+        s2_used, rho_used = s2, rho
+    t_solve = time.perf_counter() - t0
     say(f"solver: {t_solve:.2f} s")
     best = best_start(out)
     theta = out["theta"][best]
+    z = out["z"][best]
     lo, hi = prob.bounds[:, 0], prob.bounds[:, 1]
-    sig = sigmoid_np(out["z"][best])
+    sig = sigmoid_np(z)
     warnings = []
     at_bound = [n for n, x in zip(names, sig) if x < 1e-6 or x > 1 - 1e-6]
     for n in at_bound:
         warnings.append(f"{n} is at its bound; its interval is not meaningful")
-    m = prob.m
-    r = out["r"][best][:m]
-    Jz = out["J"][best][:m]  # the guide rows (m:) are zero in the final stage
-    J = Jz / np.maximum(dtheta_dz(out["z"][best], lo, hi), 1e-300)[None, :]
     if not out["converged"][best]:
         warnings.append("the best start did not meet a convergence test")
-    gate_end = float(out["aux"]["gate"][best])
     if _short(prob, out, best):
         warnings.append(
             f"the fitted vehicle neither stopped nor passed the last reading within the "
             f"{prob.duration:g} s horizon"
         )
-    dof = m - p - (1 if prob.relative else 0)
-    if obs.sigma is not None:
-        s2 = 1.0
-    else:
-        if dof <= 0:
-            raise ValueError(f"need more readings ({m}) than unknowns ({p}) to estimate the noise")
-        s2 = float(r @ r) / dof
-    unc = tj.gauss_newton_uncertainty(J, r, names, theta, residual_variance=s2)
-    k = float(out["aux"]["k"][best])
-    predicted = k * out["aux"]["f"][best][:m]
+
+    # the Jacobian in physical units, by row group
+    m, M = prob.m, int(prob.data["y"].shape[0])
+    s2, rho, e, dof = _noise(prob, out, best, p)
+    dz = np.maximum(dtheta_dz(z, lo, hi), 1e-300)
+    Jz = out["J"][best]
+    J = Jz / dz[None, :]
+    r_all = out["r"][best]
+    # the readings' rows were weighted by 1/√s2_used: reweight by the final estimate
+    w = np.sqrt(s2_used / s2)
+    groups = {NOISE: J[:m] * w}
+    rows_r = [r_all[:m] * w]
+    for i, pr in enumerate(prob.priors):
+        k = M + 4 + i
+        groups[f"prior {pr.name}"] = J[k : k + 1]
+        rows_r.append(r_all[k : k + 1])
+    if prob.impact_prior is not None:
+        k = M + 4 + len(prob.priors)
+        groups["prior impact_speed"] = J[k : k + 1]
+        rows_r.append(r_all[k : k + 1])
+    J_all = np.concatenate(list(groups.values()), axis=0)
+    r_rows = np.concatenate(rows_r)
+    unc = tj.gauss_newton_uncertainty(J_all, r_rows, names, theta, residual_variance=1.0)
+    cov = unc.covariance
+    # intervals in the solver's bounded coordinates, so they respect the bounds
+    var_z = np.diag(cov) / dz**2
+    sd_z = np.sqrt(np.maximum(var_z, 0.0))
+    ci95 = np.stack([theta_from_z(z - Z95 * sd_z, lo, hi), theta_from_z(z + Z95 * sd_z, lo, hi)], 1)
+    ci95 = np.where(np.isfinite(sd_z)[:, None], ci95, np.array([[-np.inf, np.inf]]))
+    budget = {}
+    shares = _budget(groups, cov)
+    for j, n in enumerate(names):
+        budget[n] = {g: float(v[j]) for g, v in shares.items() if float(v[j]) > 0 or g == NOISE}
+    std = np.array(unc.std, float)
     values = dict(zip(names, (float(x) for x in theta)))
-    fields = {n: values[n] for n in names if n != FRICTION_SCALE}
+    reported = list(names)
+    cov_rep = np.array(cov, float)
+    if prob.impact:
+        g = out["aux"]["dspeed"][best] / dz
+        v_imp = float(out["aux"]["speed_end"][best])
+        var = float(g @ cov @ g)
+        sd = float(np.sqrt(max(var, 0.0)))
+        values[IMPACT_SPEED] = v_imp
+        reported.append(IMPACT_SPEED)
+        std = np.concatenate([std, [sd]])
+        ci95 = np.vstack([ci95, [[max(v_imp - Z95 * sd, 0.0), v_imp + Z95 * sd]]])
+        cg = cov @ g
+        cov_rep = np.block([[cov_rep, cg[:, None]], [cg[None, :], np.array([[var]])]])
+        sh = _budget(groups, cov, grad=g)
+        budget[IMPACT_SPEED] = {k: float(v[0]) for k, v in sh.items() if float(v[0]) > 0 or k == NOISE}
+        if float(out["aux"]["gate"][best]) < 0.5:
+            warnings.append(f"the fitted vehicle stopped before the impact point "
+                            f"{prob.impact_at:.2f} m")  # fmt: skip
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov_rep / np.outer(std, std)
+    # identifiability: only directions that involve the caller's unknowns; a nuisance
+    # held by its prior alone is expected
+    ident = _identifiability(unc, prob, theta) if len(prob.primary) < p else unc.identifiability
+
+    # does the model explain the marks?
+    k = float(out["aux"]["k"][best])
+    f = out["aux"]["f"][best][:m]
+    verdict = misfit(prob, e, out["aux"]["r_data"][best][:m], f, out["aux"]["path_end"][best],
+                     s2=s2, rho=rho, use_sigma=prob.obs.sigma is not None, dof=dof)  # fmt: skip
+    warnings += verdict["warnings"]
+    notes = list(verdict["notes"])
+    if not prob.priors:
+        notes.append("model parameters taken as exact (no priors): the interval counts "
+                     "measurement noise only")  # fmt: skip
+    else:
+        notes.append("uncertainty marginal over the priors: " + "; ".join(
+            pr.describe(short=True) for pr in prob.priors))
+    if prob.impact and prob.impact_prior is None and "v0" in names:
+        j = names.index("v0")
+        notes.append(
+            f"no impact-speed prior: v0 rests on the intensity profile alone (the speed "
+            f"dependence of friction and wear along the mark), v0 = {values['v0']:.2f} ± "
+            f"{std[j]:.2f} m/s ({std[j] / values['v0']:.1%}); a prior from a momentum or "
+            f"crush analysis (impact_speed=(mean, sd)) narrows it"
+        )  # fmt: skip
+
+    predicted = k * f
+    fields = {n: values[n] for n in names if n in tj.MANEUVER_TABLE}
     estimate = prob.base.replace(**fields)
     mu_scale = values.get(FRICTION_SCALE, float(prob.params.road.mu_scale))
     values.setdefault(FRICTION_SCALE, mu_scale)
     fitted_params = prob.params.replace(road=prob.params.road.replace(mu_scale=mu_scale))
     starts = [
         dict(
-            start=dict(zip(names, map(float, theta0[i]))),
-            final=dict(zip(names, map(float, out["theta"][i]))),
-            loss=float(out["loss"][i]), n_iterations=int(out["it"][i]),
-            converged=bool(out["converged"][i]), result=results[i],
+            start=dict(zip(prob_a.names, map(float, theta0[i]))),
+            final=dict(zip(prob_a.names, map(float, out_a["theta"][i]))),
+            loss=float(out_a["loss"][i]), n_iterations=int(out_a["it"][i]),
+            converged=bool(out_a["converged"][i]), result=results[i],
         )  # fmt: skip
         for i in range(int(n_starts))
     ]
     info = dict(
-        dt=prob.dt, duration=prob.duration, n_steps=prob.n_steps, best_start=best,
+        dt=prob.dt, duration=prob.duration, n_steps=prob.n_steps,
+        best_start=best_start(out_a), stage_b=bool(nuis),
         steps_integrated=int(out["aux"]["steps"][best]),
-        stopped=gate_end < 0.5, residual_variance=float(s2), dof=int(dof),
-        noise_model="sigma column" if obs.sigma is not None else f"rel={rel}, floor={floor}",
-        at_bound=at_bound, warnings=warnings, solver_time_s=t_solve,
+        stopped=float(out["aux"]["gate"][best]) < 0.5, residual_variance=float(s2),
+        dof=int(dof), ar1_rho=float(rho),
+        noise_model=("sigma column" if prob.obs.sigma is not None else f"rel={rel}, floor={floor}")
+        + (f", AR(1) rho={rho:.3f}" if rho > 0 else ""),
+        misfit={k_: v for k_, v in verdict.items() if k_ not in ("warnings", "notes")},
+        end=prob.end, impact_at=prob.impact_at, impact_prior=prob.impact_prior,
+        readings_dropped=prob.n_dropped,
+        priors=[dict(name=pr.name, mean=pr.mean, sd=pr.sd, kind=pr.kind, source=pr.source)
+                for pr in prob.priors],
+        at_bound=at_bound, warnings=warnings, notes=notes, solver_time_s=t_solve,
         wall_time_s=time.perf_counter() - t_start,
     )  # fmt: skip
     return Reconstruction(
-        estimate=estimate, unknowns=names, values=values, std=unc.std, ci95=unc.ci95,
-        covariance=unc.covariance, correlation=unc.correlation,
-        identifiability=unc.identifiability, loss=float(out["loss"][best]),
+        estimate=estimate, unknowns=tuple(reported), values=values, std=std, ci95=ci95,
+        covariance=cov_rep, correlation=corr,
+        identifiability=ident, loss=float(out["loss"][best]),
         converged=bool(out["converged"][best]), n_iterations=int(out["it"][best]),
-        residuals=r, predicted=predicted, intensity_scale=k,
+        residuals=out["aux"]["r_data"][best][:m], predicted=predicted, intensity_scale=k,
         skid_formula_v0=prob.v_skid, skid_mu=prob.mu_skid, skid_distance=prob.skid_distance,
-        starts=starts, relative=prob.relative, observation=obs, params=fitted_params,
-        uncertainty=unc, info=info,
+        starts=starts, relative=prob.relative, observation=prob.obs, params=fitted_params,
+        uncertainty=unc, info=info, budget=budget,
     )  # fmt: skip
 
 

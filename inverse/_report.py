@@ -13,7 +13,7 @@ import numpy as np
 import twqd_jax as tj
 
 from ._observations import WHEELS
-from ._problem import UNITS
+from ._priors import unit_of
 
 
 def _fmt(x, unit):
@@ -21,7 +21,27 @@ def _fmt(x, unit):
         return "inf"
     if unit in ("N m",):
         return f"{x:.1f}"
-    return f"{x:.4g}" if abs(x) < 1e4 else f"{x:.4e}"
+    return f"{x:.4g}" if 1e-3 <= abs(x) < 1e4 or x == 0 else f"{x:.4e}"
+
+
+def format_budget(rec) -> list:
+    """Lines of the uncertainty budget: per reported unknown, the share of its variance
+    from measurement noise and from each prior."""
+    if not rec.budget:
+        return []
+    sources = []
+    for shares in rec.budget.values():
+        sources += [k for k in shares if k not in sources]
+    head = ["unknown"] + sources
+    rows = [head] + [
+        [n] + [f"{100 * rec.budget[n].get(k, 0.0):.1f}%" for k in sources]
+        for n in rec.unknowns if n in rec.budget
+    ]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["uncertainty budget (share of each variance):"]
+    lines += ["  " + "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in
+                               enumerate(zip(r, widths))) for r in rows]  # fmt: skip
+    return lines
 
 
 def format_table(rec) -> str:
@@ -31,7 +51,7 @@ def format_table(rec) -> str:
     and warnings for poorly determined directions."""
     rows = [("unknown", "estimate", "± std", "95% interval", "unit")]
     for j, name in enumerate(rec.unknowns):
-        unit = UNITS[name]
+        unit = unit_of(name)
         lo, hi = rec.ci95[j]
         rows.append((
             name, _fmt(rec.values[name], unit), _fmt(rec.std[j], unit),
@@ -43,10 +63,27 @@ def format_table(rec) -> str:
     v0 = float(rec.estimate.v0)
     d = v0 - rec.skid_formula_v0
     rel = d / rec.skid_formula_v0 if rec.skid_formula_v0 > 0 else float("nan")
+    prior = rec.info.get("impact_prior")
+    if rec.info.get("end") == "impact":
+        formula = (f"sqrt(v_i^2 + 2 mu g d) with v_i = {prior[0]:.2f} m/s (the impact-speed "
+                   "prior)" if prior else "sqrt(2 mu g d) (to a stop: a lower bound, the "
+                   "impact speed unknown)")  # fmt: skip
+    else:
+        formula = "sqrt(2 mu g d)"
+    j = list(rec.unknowns).index("v0") if "v0" in rec.unknowns else None
+    v0_line = f"v0 = {v0:.3f} m/s = {v0 * 3.6:.2f} km/h"
+    if j is not None:
+        lo, hi = rec.ci95[j]
+        v0_line += f", 95% interval [{lo * 3.6:.1f}, {hi * 3.6:.1f}] km/h"
+    if "impact_speed" in rec.values:
+        k = list(rec.unknowns).index("impact_speed")
+        vi = rec.values["impact_speed"]
+        v0_line += (f"; speed at the impact {vi:.2f} ± {rec.std[k]:.2f} m/s "
+                    f"({vi * 3.6:.1f} km/h)")  # fmt: skip
     lines += [
         "",
-        f"v0 = {v0:.3f} m/s = {v0 * 3.6:.2f} km/h",
-        f"skid-to-stop baseline: v0 = sqrt(2 mu g d) = {rec.skid_formula_v0:.3f} m/s "
+        v0_line,
+        f"skid-formula baseline: v0 = {formula} = {rec.skid_formula_v0:.3f} m/s "
         f"({rec.skid_formula_v0 * 3.6:.2f} km/h; mu = {rec.skid_mu:.3f}, d = {rec.skid_distance:.2f} m "
         f"longest mark); reconstruction - baseline = {d:+.3f} m/s ({rel:+.1%})",
         f"fit: loss {rec.loss:.6g}, {'converged' if rec.converged else 'NOT CONVERGED'} after "
@@ -55,6 +92,11 @@ def format_table(rec) -> str:
         f"{rec.identifiability['condition_number']:.3g}"
         + (f", intensity scale {rec.intensity_scale:.6g} per kg/m" if rec.relative else ""),
     ]
+    budget = format_budget(rec)
+    if budget:
+        lines += [""] + budget
+    for n in rec.notes:
+        lines.append(f"note: {n}")
     for w in rec.warnings:
         lines.append(f"WARNING: {w}")
     return "\n".join(lines)
@@ -95,7 +137,7 @@ def plot_fit(rec, path) -> None:
             axr.set_ylabel("weighted residual")
             ax.legend(fontsize=8)
     txt = ", ".join(
-        f"{n} = {rec.values[n]:.4g} ± {rec.std[j]:.2g} {UNITS[n]}" for j, n in enumerate(rec.unknowns)
+        f"{n} = {rec.values[n]:.4g} ± {rec.std[j]:.2g} {unit_of(n)}" for j, n in enumerate(rec.unknowns)
     )
     fig.suptitle(f"Reconstruction: {txt}\nskid formula v0 = {rec.skid_formula_v0:.3g} m/s",
                  fontsize=10)  # fmt: skip

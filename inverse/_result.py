@@ -15,12 +15,27 @@ import numpy as np
 import twqd_jax as tj
 
 from ._observations import WHEELS, MarkObservation
-from ._problem import FRICTION_SCALE, UNITS
+from ._priors import FRICTION_SCALE, unit_of
 
 
 def _num(x):
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def _clean(x):
+    """JSON-safe copy: floats finite or None, tuples as lists."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return _num(x)
+    return x
 
 
 def _nums(a):
@@ -56,12 +71,21 @@ class Reconstruction:
             :class:`twqd_jax.LMResult`)).
         relative: relative mode.  observation: the :class:`MarkObservation` fitted.
         params: the parameters with the fitted friction scale.
-        uncertainty: the full :class:`twqd_jax.Uncertainty`.
+        uncertainty: the :class:`twqd_jax.Uncertainty` of the fitted unknowns (without
+            the derived ``impact_speed``).
         info: dict of diagnostics (``dt`` [s], ``duration`` [s], ``n_steps`` (the
             observation horizon in steps), ``steps_integrated`` (steps the final
             evaluation's time loop ran: it ends when the last start's vehicle has
-            stopped), ``stopped``, ``wall_time_s``, ``residual_variance``,
-            ``noise_model``, ``at_bound``, warnings).
+            stopped, or at the impact), ``stopped``, ``wall_time_s``,
+            ``residual_variance``, ``ar1_rho``, ``noise_model``, ``misfit`` (the verdict
+            of :func:`inverse._diagnostics.misfit`: ``explained``, ``s2``, ``rho``,
+            ``runs_z``, ``chi2``…), ``end``, ``impact_at`` [m], ``impact_prior``,
+            ``priors`` (list of dicts), ``at_bound``, ``warnings``, ``notes``).
+        budget: dict unknown → {source: share of its variance}: ``"measurement noise"``
+            and ``"prior <name>"`` for each prior (shares sum to 1).
+
+    Values are in SI units: ``impact_speed`` m/s, mass kg, the wear coefficient in
+    kg/(s·W^b), ``unit_of`` gives each.
     """
 
     estimate: tj.Maneuver
@@ -87,11 +111,24 @@ class Reconstruction:
     params: object
     uncertainty: tj.Uncertainty
     info: dict
+    budget: dict = dataclasses.field(default_factory=dict)
 
     @property
     def warnings(self) -> list:
-        """Human-readable warnings: poorly determined directions, bounds, convergence."""
+        """Human-readable warnings: poorly determined directions, bounds, convergence,
+        and whether the model explains the marks."""
         return list(self.identifiability["poorly_determined"]) + list(self.info["warnings"])
+
+    @property
+    def notes(self) -> list:
+        """What the uncertainty includes and leaves out (priors, correlated residuals,
+        what fixes v0 at an impact)."""
+        return list(self.info.get("notes", []))
+
+    @property
+    def explained(self) -> bool:
+        """Whether the residuals are consistent with the noise model (no misfit warning)."""
+        return bool(self.info.get("misfit", {}).get("explained", True))
 
     def to_dict(self) -> dict:
         """JSON-friendly record: SI units (the unit of each unknown under ``unknowns`` and
@@ -101,7 +138,8 @@ class Reconstruction:
         for j, name in enumerate(self.unknowns):
             unknowns[name] = dict(
                 value=_num(self.values[name]), std=_num(self.std[j]),
-                ci95=[_num(self.ci95[j, 0]), _num(self.ci95[j, 1])], unit=UNITS[name],
+                ci95=[_num(self.ci95[j, 0]), _num(self.ci95[j, 1])], unit=unit_of(name),
+                budget={k: _num(v) for k, v in self.budget.get(name, {}).items()},
             )  # fmt: skip
         v0 = float(self.estimate.v0)
         v_skid = self.skid_formula_v0
@@ -138,15 +176,18 @@ class Reconstruction:
             relative=bool(self.relative),
             intensity_scale=_num(self.intensity_scale),
             warnings=self.warnings,
+            notes=self.notes,
+            explained=self.explained,
             starts=self.starts,
-            info={k: v for k, v in self.info.items() if k != "warnings"},
+            info=_clean({k: v for k, v in self.info.items() if k not in ("warnings", "notes")}),
             observation=dict(
                 source=obs.source, n=obs.n, wheels=list(obs.wheels),
                 wheel=[WHEELS[w] for w in obs.wheel], s=_nums(obs.s), deposit=_nums(obs.deposit),
                 sigma=None if obs.sigma is None else _nums(obs.sigma),
                 predicted=_nums(self.predicted), residuals=_nums(self.residuals),
             ),  # fmt: skip
-            units=dict(UNITS, deposit="kg/m (or the file's unit in relative mode)"),
+            units=dict({n: unit_of(n) for n in self.unknowns},
+                       deposit="kg/m (or the file's unit in relative mode)"),
         )
 
     def to_json(self, path) -> None:

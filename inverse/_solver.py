@@ -54,7 +54,7 @@ AGREE_RTOL = 1e-6  # relative loss difference within which converged starts agre
 # start design
 # ---------------------------------------------------------------------------------------
 def start_design(unknowns, bounds, v_skid, n_starts, seed, *, mark_length, vehicle,
-                 known=None):  # fmt: skip
+                 known=None, centers=None, impact=None):  # fmt: skip
     """Starts (n_starts, p) in physical units, seeded around the skid-formula estimate.
 
     A fixed-seed Latin hypercube (:func:`twqd_jax.latin_hypercube`, points at 20–80% of
@@ -73,15 +73,26 @@ def start_design(unknowns, bounds, v_skid, n_starts, seed, *, mark_length, vehic
         mark_length: longest mark [m].  vehicle: :class:`twqd_jax.VehicleParams`.
         known: dict of the known manoeuvre fields (``v0`` [m/s] and the torques [N m]
             are used when they are not unknowns).
+        centers: dict name → prior mean [SI]: a quantity with a prior starts there.
+        impact: None at rest; at an impact, ``(v_rest, prior)``: the skid-to-stop speed
+            over the mark [m/s] and whether an impact-speed prior set ``v_skid``. The
+            starts then brake at the full-slide deceleration v_rest²/(2d) = μg over the
+            mark, with v0 ∈ [1, 1.6]·v_rest without a prior ([0.9, 1.15]·v_skid with one).
     """
     known = dict(known or {})
     rng_u = tj.latin_hypercube(np.random.default_rng(seed), n_starts, 5, jitter=(0.2, 0.8))
     col = {k: rng_u[:, i] for i, k in enumerate(("v0", "beta", "steer", "mu", "torque"))}
     v0 = (0.6 + 0.45 * col["v0"]) * v_skid
+    decel = v0**2 / (2.0 * max(mark_length, 1.0))
+    if impact is not None:
+        v_rest, with_prior = impact
+        v0 = (0.9 + 0.25 * col["v0"]) * v_skid if with_prior else (1.0 + 0.6 * col["v0"]) * v_rest
+        decel = np.full(n_starts, v_rest**2 / (2.0 * max(mark_length, 1.0)))
     if "v0" not in unknowns:
         v0 = np.full(n_starts, float(known["v0"]))
+        if impact is None:
+            decel = v0**2 / (2.0 * max(mark_length, 1.0))
     beta = 0.35 + 0.55 * col["beta"]
-    decel = v0**2 / (2.0 * max(mark_length, 1.0))
     total = np.asarray(tj.brake_torque_for(vehicle, decel), float) * (0.8 + 0.45 * col["torque"])
     t_front = total / (1.0 + beta)
     t_rear = total - t_front
@@ -93,6 +104,7 @@ def start_design(unknowns, bounds, v_skid, n_starts, seed, *, mark_length, vehic
         v0=v0, brake_torque_front=t_front, brake_torque_rear=t_rear,
         steering_wheel_angle=-2.0 + 4.0 * col["steer"], mu_scale=0.8 + 0.45 * col["mu"],
     )  # fmt: skip
+    pool.update({k: np.full(n_starts, float(v)) for k, v in (centers or {}).items()})
     out = np.empty((n_starts, len(unknowns)))
     for j, (u, (lo, hi)) in enumerate(zip(unknowns, bounds)):
         x = pool.get(u, lo + (0.1 + 0.4 * col["torque"]) * (hi - lo))
@@ -104,28 +116,32 @@ def start_design(unknowns, bounds, v_skid, n_starts, seed, *, mark_length, vehic
 def problem_starts(prob, n_starts, seed) -> np.ndarray:
     """Physical starts (n_starts, p) of :func:`start_design` for a :class:`Problem`."""
     known = {k: float(getattr(prob.base, k)) for k in tj.MANEUVER_FIELDS}
+    impact = (prob.v_skid_rest, prob.impact_prior is not None) if prob.impact else None
     return start_design(prob.names, prob.bounds, prob.v_skid, n_starts, seed,
                         mark_length=prob.skid_distance, vehicle=prob.params.vehicle,
-                        known=known)  # fmt: skip
+                        known=known, centers={pr.name: pr.mean for pr in prob.priors},
+                        impact=impact)  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------
 # the vmapped solver
 # ---------------------------------------------------------------------------------------
-def _value_and_jac(z, data, names, n_steps):
+def _value_and_jac(z, data, names, n_steps, impact):
     """Residuals, Jacobian ∂r/∂z and diagnostics of one start, in one forward-mode pass
-    (under the vmap over the starts: the time loops share one trip count)."""
+    (under the vmap over the starts: the time loops share one trip count). The
+    diagnostics carry ``dspeed``, the gradient of the final speed (the impact speed) in z."""
 
     def f(zz):
-        r, aux = residuals_z(zz, data, names=names, n_steps=n_steps, axis_name=START_AXIS)
-        return r, (r, aux)
+        r, aux = residuals_z(zz, data, names=names, n_steps=n_steps, impact=impact,
+                             axis_name=START_AXIS)  # fmt: skip
+        return (r, aux["speed_end"]), (r, aux)
 
-    J, (r, aux) = jax.jacfwd(f, has_aux=True)(z)
-    return r, J, aux
+    (J, dspeed), (r, aux) = jax.jacfwd(f, has_aux=True)(z)
+    return r, J, dict(aux, dspeed=dspeed)
 
 
-@partial(jax.jit, static_argnames=("names", "n_steps"))
-def _solve(z0, data, settings, *, names, n_steps):
+@partial(jax.jit, static_argnames=("names", "n_steps", "impact"))
+def _solve(z0, data, settings, *, names, n_steps, impact=False):
     """All starts (S, p) in one jitted loop, each pass vmapped over the starts.
 
     The first pass evaluates the starts; each further pass is one LM iteration of every
@@ -133,12 +149,13 @@ def _solve(z0, data, settings, *, names, n_steps):
     ``settings["max_iter"]``), or once ``AGREE`` starts (or all, if fewer) have converged
     to the same lowest loss (relative ``AGREE_RTOL``): further iterations of the others
     could only find that optimum again or a worse one; those are marked
-    ``STOPPED_AGREED``. Tolerances, the cap and the guide weight are traced, so both
-    stages share one compile.
+    ``STOPPED_AGREED``. Tolerances, the cap, the guide weight and the noise weights are
+    traced, so every stage shares one compile.
     """
     r_like, aux_like = jax.eval_shape(
-        lambda z: residuals_z(z, data, names=names, n_steps=n_steps), z0[0]
+        lambda z: residuals_z(z, data, names=names, n_steps=n_steps, impact=impact), z0[0]
     )
+    aux_like = dict(aux_like, dspeed=jax.ShapeDtypeStruct(z0.shape[1:], z0.dtype))
     init = jax.vmap(lambda z: tj.lm_init(z, r_like, aux_like))(z0)
     n_agree = min(AGREE, z0.shape[0])
 
@@ -151,7 +168,7 @@ def _solve(z0, data, settings, *, names, n_steps):
         return jnp.any(~st.done) & ~agreed(st)
 
     def one(st):
-        r, J, aux = _value_and_jac(st.z_try, data, names, n_steps)
+        r, J, aux = _value_and_jac(st.z_try, data, names, n_steps, impact)
         return tj.lm_step(st, r, J, aux, **settings)
 
     st = jax.lax.while_loop(cond, jax.vmap(one, axis_name=START_AXIS), init)
@@ -167,7 +184,8 @@ def _settings(max_iter, gtol, ftol, xtol) -> dict:
                 ftol=jnp.asarray(ftol), xtol=jnp.asarray(xtol))  # fmt: skip
 
 
-def solve(prob, theta0, *, max_iter=MAX_ITER, guide_iter=GUIDE_ITER) -> dict:
+def solve(prob, theta0, *, max_iter=MAX_ITER, guide_iter=GUIDE_ITER, data=None,
+          z0=None) -> dict:
     """Run the vmapped LM from physical starts ``theta0`` (S, p) of a :class:`Problem`.
 
     Two stages share one compiled loop. Stage 1 adds, per observed wheel, a guide
@@ -177,23 +195,34 @@ def solve(prob, theta0, *, max_iter=MAX_ITER, guide_iter=GUIDE_ITER) -> dict:
     and converges on the loss itself, which alone defines the estimate and its
     covariance.
 
+    Args:
+        prob: the :class:`Problem`.  theta0: (S, p) physical starts.
+        max_iter, guide_iter: iteration caps of the stages (``guide_iter`` 0: no guide).
+        data: the data arrays of the final stage (default ``prob.with_guide(0)``; a refit
+            passes :meth:`Problem.with_noise`).  z0: solver coordinates to start from
+            instead of ``theta0``.
+
     Returns:
         dict of NumPy arrays over the starts: ``z`` (S, p) solver coordinates, ``theta``
-        (S, p) physical unknowns, ``r`` (S, M + 4) residuals, ``J`` (S, M + 4, p) their
-        Jacobian in z, ``aux`` (diagnostics of :func:`inverse._problem.residuals_theta`),
-        ``loss`` (S,) ½Σr², ``it`` (S,) iterations of both stages, ``it_guide`` those of
-        the first, ``converged`` (S,) and ``result`` (S,) :class:`twqd_jax.LMResult` codes
-        of the final stage.
+        (S, p) physical unknowns, ``r`` (S, rows) residuals, ``J`` (S, rows, p) their
+        Jacobian in z, ``aux`` (diagnostics of :func:`inverse._problem.residuals_theta`,
+        with ``dspeed`` (S, p) the final speed's gradient in z), ``loss`` (S,) ½Σr²,
+        ``it`` (S,) iterations of both stages, ``it_guide`` those of the first,
+        ``converged`` (S,) and ``result`` (S,) :class:`twqd_jax.LMResult` codes of the
+        final stage.
     """
     lo, hi = prob.bounds[:, 0], prob.bounds[:, 1]
-    z = jnp.asarray(z_from_theta(np.asarray(theta0, float), lo, hi))
+    if z0 is None:
+        z = jnp.asarray(z_from_theta(np.asarray(theta0, float), lo, hi))
+    else:
+        z = jnp.asarray(z0)
+    static = dict(names=prob.names, n_steps=prob.n_steps, impact=prob.impact)
     it_guide = np.zeros(z.shape[0], int)
     if guide_iter > 0:
-        st = _solve(z, prob.with_guide(1.0), _settings(guide_iter, **GUIDE_TOL),
-                    names=prob.names, n_steps=prob.n_steps)  # fmt: skip
+        st = _solve(z, prob.with_guide(1.0), _settings(guide_iter, **GUIDE_TOL), **static)
         z, it_guide = st.z, np.asarray(st.it)
-    st = _solve(z, prob.with_guide(0.0), _settings(max_iter, GTOL, FTOL, XTOL), names=prob.names,
-                n_steps=prob.n_steps)  # fmt: skip
+    data = prob.with_guide(0.0) if data is None else data
+    st = _solve(z, data, _settings(max_iter, GTOL, FTOL, XTOL), **static)
     st = jax.tree_util.tree_map(np.asarray, st)
     return dict(
         z=st.z, theta=theta_from_z(st.z, lo, hi), r=st.r, J=st.J, aux=st.aux, loss=st.loss,
@@ -212,7 +241,10 @@ def evaluate(prob, theta):
 
 
 def best_start(out) -> int:
-    """Index of the best start: the lowest loss (whether it met a convergence test is
-    reported separately; a start stuck at a bound "converges" trivially)."""
+    """Index of the best start: the lowest loss, preferring a converged start whose loss
+    is within ``AGREE_RTOL`` of it (whether the best met a convergence test is reported
+    separately; a start stuck at a bound "converges" trivially)."""
     loss = np.where(np.isfinite(out["loss"]), out["loss"], np.inf)
-    return int(np.argmin(loss))
+    i = int(np.argmin(loss))
+    near = np.nonzero(np.asarray(out["converged"]) & (loss <= loss[i] * (1 + AGREE_RTOL) + 1e-20))[0]
+    return int(near[np.argmin(loss[near])]) if near.size else i
