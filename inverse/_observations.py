@@ -39,7 +39,7 @@ import numpy as np
 import twqd_jax as tj
 
 WHEELS = tj.WHEELS  # FL, FR, RL, RR: the order of the engine's per-wheel arrays
-DEFAULT_DT = 2e-3  # s: the fit's RK4 step (stable to rest for torques up to the 3000 N m bound)
+DEFAULT_DT = tj.DEFAULT_DT  # s: the fit's RK4 step, the engine's (docs/model.md §7.1, §8.15)
 LONE_CELL = 0.1  # m, measurement cell of a wheel observed at a single distance
 REQUIRED_COLUMNS = ("wheel", "s", "deposit")
 OPTIONAL_COLUMNS = ("sigma",)
@@ -328,7 +328,7 @@ def cell_means(path_length, deposit, wheel, lo, hi):
 
 
 def synthesize(params, maneuver, s, *, noise=0.0, key=None, dt=None, wheels=None,
-               sigma=False) -> MarkObservation:  # fmt: skip
+               sigma=False, correlation=0.0) -> MarkObservation:  # fmt: skip
     """Synthetic mark readings from the forward model.
 
     The manoeuvre is simulated with :func:`twqd_jax.simulate` (horizon long enough to
@@ -343,11 +343,15 @@ def synthesize(params, maneuver, s, *, noise=0.0, key=None, dt=None, wheels=None
             array used for every wheel in ``wheels``, or a dict ``{"FL": array, ...}``.
         noise: relative standard deviation of the multiplicative noise, in [0, 1).
         key: ``jax.random`` key for the noise (default ``jax.random.PRNGKey(0)``).
-        dt: integration step [s] (default :data:`DEFAULT_DT` = 2 ms, the step the fit uses,
+        dt: integration step [s] (default :data:`DEFAULT_DT` = 5 ms, the step the fit uses,
             so that noise-free data are reproduced exactly).
         wheels: names of the observed wheels when ``s`` is an array (default all four).
         sigma: if true, also record ``sigma = noise · deposit`` (plus 1% of the peak, so
             that it is positive) in the ``sigma`` column.
+        correlation: correlation ρ of the noise between neighbouring readings of one
+            wheel, in [0, 1): ε follows an AR(1) along each mark, ε_i = ρ ε_{i−1} +
+            √(1 − ρ²) ξ_i (measured intensity errors usually are correlated: lighting,
+            the surface, the scanner's calibration drift).
 
     Returns:
         :class:`MarkObservation` with ``source`` describing the manoeuvre.
@@ -391,7 +395,14 @@ def synthesize(params, maneuver, s, *, noise=0.0, key=None, dt=None, wheels=None
     y = f
     if noise > 0:
         key = jax.random.PRNGKey(0) if key is None else key
-        eps = np.asarray(jax.random.normal(key, f.shape, dtype=dtype))
+        eps = np.array(jax.random.normal(key, f.shape, dtype=dtype))
+        rho = float(correlation)
+        if not (0.0 <= rho < 1.0):
+            raise ValueError(f"correlation must be in [0, 1), got {correlation}")
+        if rho > 0:
+            for i in range(1, eps.size):
+                if proto.wheel[i] == proto.wheel[i - 1]:
+                    eps[i] = rho * eps[i - 1] + np.sqrt(1.0 - rho * rho) * eps[i]
         y = np.maximum(f * (1.0 + float(noise) * eps), 0.0)
     sig = None
     if sigma:
@@ -399,7 +410,8 @@ def synthesize(params, maneuver, s, *, noise=0.0, key=None, dt=None, wheels=None
     src = (
         f"synthetic: v0={float(maneuver.v0)} m/s, steering={float(maneuver.steering_wheel_angle)} "
         f"rad, brakes={float(maneuver.brake_torque_front)}/{float(maneuver.brake_torque_rear)} "
-        f"N m, noise={float(noise)}, dt={dt} s"
+        f"N m, noise={float(noise)}" + (f" (AR(1) rho={float(correlation)})" if correlation else "")
+        + f", dt={dt} s"
     )
     return MarkObservation(proto.wheel, proto.s, y, sig, src)
 

@@ -1,4 +1,6 @@
-"""Generate inverse/data/example_marks.csv, the mark file ``twqd reconstruct`` runs on.
+"""Generate the example mark files: inverse/data/example_marks.csv, the one ``twqd
+reconstruct`` runs on, and inverse/data/example_impact_marks.csv, marks that end at an
+impact.
 
 A realistic synthetic case: straight-line emergency braking of the default passenger car
 on dry asphalt from 22 m/s (79 km/h), 800 N m per front and 500 N m per rear wheel, the
@@ -7,6 +9,12 @@ finer than the fit's 2 ms); every wheel's mark is read every 0.5 m from the onse
 past the longest mark, as the mean over each reading's cell, with 5% multiplicative
 noise and an additive noise of 1% of the peak (a densitometer's floor), clipped at 0, so
 that the zeros past the end are not exact. Fixed seed: the file is reproducible.
+
+The impact case: the same car braking hard from 22 m/s (1 100 / 700 N m per front/rear
+wheel, 0.25 s ramp) hits an obstacle where its speed has fallen to 10 m/s (36 km/h); the
+marks stop there and the file has no readings past the impact. Truth at a 0.5 ms step,
+5% multiplicative noise correlated along each mark (AR(1), 0.9 between readings 0.5 m
+apart).
 
 Run:  python scripts/make_example_marks.py
 """
@@ -56,6 +64,40 @@ def main():
             "noise; deposit in kg/m\n" + body
         )
     print(f"wrote {out}: {obs.n} readings, marks {obs.mark_lengths()}")
+    impact_case(params)
+
+
+IMPACT_TRUTH = tj.Maneuver(v0=22.0, steering_wheel_angle=0.0, brake_torque_front=1100.0,
+                           brake_torque_rear=700.0, ramp_time=0.25)  # fmt: skip
+IMPACT_SPEED = 10.0  # m/s at the impact
+IMPACT_SEED = 20261216
+
+
+def impact_case(params):
+    traj = tj.simulate(params, IMPACT_TRUTH, dt=5e-4)
+    speed = np.hypot(np.asarray(traj.u), np.asarray(traj.v))
+    path = np.asarray(traj.path_length).max(axis=1)
+    k = int(np.argmax(speed <= IMPACT_SPEED))
+    impact_at = float(path[k])
+    s = np.arange(0.0, impact_at, SPACING)
+    obs = inverse.synthesize(params, IMPACT_TRUTH, s, dt=5e-4, noise=NOISE, correlation=0.9,
+                             key=jax.random.PRNGKey(IMPACT_SEED))  # fmt: skip
+    out = Path(__file__).resolve().parents[1] / "inverse" / "data" / "example_impact_marks.csv"
+    obs.to_csv(out)
+    with open(out) as fh:
+        body = fh.read()
+    with open(out, "w") as fh:
+        fh.write(
+            "# twqd-jax example mark file ending at an impact (synthetic, "
+            "scripts/make_example_marks.py)\n"
+            f"# truth: v0 = {float(IMPACT_TRUTH.v0)} m/s, brake torque "
+            f"{float(IMPACT_TRUTH.brake_torque_front):.0f}/{float(IMPACT_TRUTH.brake_torque_rear):.0f}"
+            f" N m, ramp {float(IMPACT_TRUTH.ramp_time)} s, dry asphalt; impact at "
+            f"{impact_at:.2f} m at {speed[k]:.2f} m/s\n"
+            f"# readings every {SPACING} m up to the impact, {NOISE:.0%} multiplicative noise, "
+            "AR(1) correlation 0.9; deposit in kg/m\n" + body
+        )
+    print(f"wrote {out}: {obs.n} readings, impact at {impact_at:.2f} m, {speed[k]:.2f} m/s")
 
 
 if __name__ == "__main__":
