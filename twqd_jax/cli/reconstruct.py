@@ -23,7 +23,13 @@ The mark file is CSV with a header wheel,s,deposit[,sigma]: wheel FL/FR/RL/RR, s
 that wheel's mark from the braking onset, deposit in kg/m (any linear unit with --relative),
 rows past the visible end of a mark with deposit 0. Known values accept units, e.g.
   --known steering_wheel_angle="-86 deg"  --known v0="72 km/h"  --bound v0=5:40
+Uncertain inputs are carried as priors (defaults: road friction, mass, wear law, CG,
+slip stiffness, pedal ramp; see docs/model.md 8.12), e.g.
+  --prior m=1650,80  --prior drag_factor=0.72,0.04  --prior wear_b=none  --no-default-priors
+Marks that end at an impact:
+  --end impact --impact-at 31.5 --impact-speed "40 km/h" --impact-speed-sd "5 km/h"
 Example (the shipped file):  twqd reconstruct --out ./twqd-reconstruct
+Exit status: 0 done, 1 no start converged, 2 bad input.
 """
 
 
@@ -53,6 +59,21 @@ def add_parser(subparsers):
                    help="a known manoeuvre value (default steering 0 rad, ramp 0.15 s); repeatable")  # fmt: skip
     p.add_argument("--bound", action="append", default=[], metavar="NAME=LO:HI",
                    help="bounds of an unknown in SI units (default: the physical range)")  # fmt: skip
+    p.add_argument("--prior", action="append", default=[], metavar="NAME=MEAN,SD",
+                   help="a prior in SI units (a parameter leaf, mu_scale, drag_factor or a "
+                   "manoeuvre field); NAME=none drops a default prior; repeatable")  # fmt: skip
+    p.add_argument("--no-default-priors", action="store_true",
+                   help="take the model parameters as exact (only --prior priors)")  # fmt: skip
+    p.add_argument("--end", choices=("rest", "impact"), default="rest",
+                   help="where the marks end: the vehicle at rest (default) or an impact")  # fmt: skip
+    p.add_argument("--impact-at", metavar="DIST", default=None,
+                   help="distance of the impact along the path from the braking onset "
+                   "(default: the end of the longest mark), e.g. 31.5 or '103 ft'")  # fmt: skip
+    p.add_argument("--impact-speed", metavar="SPEED", default=None,
+                   help="speed at the impact from a momentum or crush analysis (a prior), "
+                   "e.g. '40 km/h'; needs --impact-speed-sd")  # fmt: skip
+    p.add_argument("--impact-speed-sd", metavar="SPEED", default=None,
+                   help="standard deviation of --impact-speed, e.g. '5 km/h'")  # fmt: skip
     p.add_argument("--starts", type=int, default=8, help="number of starts (default 8)")
     p.add_argument("--seed", type=int, default=0, help="seed of the start design (default 0)")
     p.add_argument("--dt", type=float, default=None,
@@ -79,6 +100,42 @@ def _parse_known(items):
             raise ValueError(f"--known: unknown name {name!r} (use {names})")
         known[name] = parse_value(value, _dimension(name), f"--known {name}")
     return known
+
+
+def _parse_priors(items):
+    priors = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--prior must be NAME=MEAN,SD or NAME=none, got {item!r}")
+        name, value = (x.strip() for x in item.split("=", 1))
+        if value.lower() == "none":
+            priors[name] = None
+            continue
+        try:
+            mean, sd = (float(x) for x in value.split(","))
+        except ValueError:
+            raise ValueError(f"--prior {name}: expected MEAN,SD in SI units, got {value!r}") from None
+        priors[name] = (mean, sd)
+    return priors
+
+
+def _impact_args(args) -> dict:
+    """The impact options as reconstruct keywords (values with units accepted)."""
+    out = dict(end=args.end)
+    given = [o for o, v in (("--impact-at", args.impact_at), ("--impact-speed", args.impact_speed),
+                            ("--impact-speed-sd", args.impact_speed_sd)) if v is not None]  # fmt: skip
+    if args.end != "impact":
+        if given:
+            raise ValueError(f"{given[0]} needs --end impact")
+        return out
+    if args.impact_at is not None:
+        out["impact_at"] = parse_value(args.impact_at, "length", "--impact-at")
+    if (args.impact_speed is None) != (args.impact_speed_sd is None):
+        raise ValueError("--impact-speed and --impact-speed-sd go together (a prior: mean and sd)")
+    if args.impact_speed is not None:
+        out["impact_speed"] = (parse_value(args.impact_speed, "speed", "--impact-speed"),
+                               parse_value(args.impact_speed_sd, "speed", "--impact-speed-sd"))  # fmt: skip
+    return out
 
 
 def _parse_bounds(items):
@@ -111,8 +168,9 @@ def _enable_cache():
 
 
 def run(args) -> int:
-    """Run ``twqd reconstruct``; returns the exit status (0 ok; bad input raises
-    ``ValueError``, which ``twqd`` reports with status 2)."""
+    """Run ``twqd reconstruct``; returns the exit status (0 ok, 1 when no start
+    converged; bad input raises ``ValueError``, which ``twqd`` reports with status 2).
+    Progress and warnings go to stderr, the table to stdout."""
     t0 = time.perf_counter()
     import jax
 
@@ -134,12 +192,17 @@ def run(args) -> int:
     known = _parse_known(args.known)
     bounds = _parse_bounds(args.bound)
     kwargs = dict(unknowns=tuple(args.unknowns), known=known, bounds=bounds,
-                  relative=args.relative, n_starts=args.starts, seed=args.seed)  # fmt: skip
+                  relative=args.relative, n_starts=args.starts, seed=args.seed,
+                  priors=_parse_priors(args.prior), default_priors=not args.no_default_priors,
+                  **_impact_args(args))  # fmt: skip
     if args.dt is not None:
         kwargs["dt"] = args.dt
     say(f"read {obs.n} readings from {path}; road {args.road}, friction {args.friction}")
     rec = inverse.reconstruct(obs, params, progress=say, **kwargs)
-    print(inverse.format_table(rec))
+    table = inverse.format_table(rec)
+    print("\n".join(ln for ln in table.splitlines() if not ln.startswith("WARNING: ")))
+    for w in rec.warnings:
+        print(f"twqd reconstruct: warning: {w}", file=sys.stderr)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rec.to_json(out / "reconstruction.json")
@@ -149,4 +212,8 @@ def run(args) -> int:
         inverse.plot_fit(rec, out / "fit.png")
         written.append(out / "fit.png")
     say("wrote " + ", ".join(str(w) for w in written))
+    if not any(st["converged"] for st in rec.starts):
+        print("twqd reconstruct: error: no start converged; the result is not an estimate",
+              file=sys.stderr)  # fmt: skip
+        return 1
     return 0
