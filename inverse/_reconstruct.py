@@ -256,7 +256,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     for _ in range(NOISE_REFITS):
         s2, rho, _, _ = _noise(prob, out, best_start(out), p)
         stable = abs(rho - rho_used) < 0.02 and (not prob.priors or abs(s2 / s2_used - 1) < 0.1)
-        if stable:
+        if stable or s2 < 1e-12:  # (an exact fit: no noise to estimate)
             break
         say(f"refitting with the residuals' noise level s2 = {s2:.3g} and AR(1) rho = {rho:.2f}")
         z0 = out["z"][best_start(out)][None, :]

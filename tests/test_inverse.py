@@ -27,6 +27,10 @@ PAPER_15 = tj.Maneuver(15.0, -1.5, 700.0, 450.0)
 KNOWN = dict(steering_wheel_angle=-1.5)
 S = np.arange(0.0, 28.0, 0.5)  # readings every 0.5 m to 4 m past the ~24 m marks
 PAD = 256  # every file below is padded to this many rows: one compiled solver
+# These fits check the optimiser, the operator and the uncertainty algebra on marks the model
+# made itself, so the model parameters are taken as exact (no priors). What a fit is worth
+# on marks the model did not make is tested in test_forensic.py.
+EXACT = dict(default_priors=False)
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +45,7 @@ def clean(params):
 
 @pytest.fixture(scope="module")
 def clean_fit(clean, params):
-    return inverse.reconstruct(clean, params, known=KNOWN, pad_to=PAD)
+    return inverse.reconstruct(clean, params, known=KNOWN, pad_to=PAD, **EXACT)
 
 
 # ---------------------------------------------------------------------------------------
@@ -75,7 +79,7 @@ def test_relative_mode_recovers_v0(clean, params):
     """Accuracy 3: intensity in an arbitrary unit (×1e9, offset-free); v0 within 1%
     (the acceptance tolerance) and the eliminated scale is recovered."""
     obs = inverse.MarkObservation(clean.wheel, clean.s, clean.deposit * 1e9, None, "relative")
-    rec = inverse.reconstruct(obs, params, known=KNOWN, relative=True, pad_to=PAD)
+    rec = inverse.reconstruct(obs, params, known=KNOWN, relative=True, pad_to=PAD, **EXACT)
     assert rec.values["v0"] == pytest.approx(15.0, rel=1e-2)
     assert rec.intensity_scale == pytest.approx(1e9, rel=1e-2)
     assert rec.info["dof"] == obs.n - 3 - 1
@@ -86,13 +90,13 @@ def test_single_rear_mark_flags_torques(params):
     the deceleration and trades off with v0: the result must say so (and the intervals
     must cover the truth rather than be tight and wrong)."""
     obs = inverse.synthesize(params, PAPER_15, {"RL": S}, noise=0.05, key=jax.random.PRNGKey(3))
-    rec = inverse.reconstruct(obs, params, known=KNOWN, pad_to=PAD)
+    rec = inverse.reconstruct(obs, params, known=KNOWN, pad_to=PAD, **EXACT)
     poor = rec.identifiability["poorly_determined"]
     assert any("brake_torque" in p for p in poor), poor
     assert any("brake_torque" in w for w in rec.warnings)
     full = inverse.reconstruct(
         inverse.synthesize(params, PAPER_15, S, noise=0.05, key=jax.random.PRNGKey(3)),
-        params, known=KNOWN, pad_to=PAD,
+        params, known=KNOWN, pad_to=PAD, **EXACT,
     )  # fmt: skip
     j = rec.unknowns.index("brake_torque_front")
     assert rec.std[j] > 5 * full.std[j]  # much wider than with all four marks
@@ -108,7 +112,7 @@ def test_loss_gradient_matches_finite_differences(clean, params):
     interpolates the cumulative deposit linearly between time samples ~3 cm apart, so its
     slope jumps where a sample crosses a cell edge, and a central difference over ±h sees
     a blend of neighbouring slopes (measured up to 1.3e-4 relative). Tolerance 1e-3."""
-    prob = inverse.Problem(clean, params, known=KNOWN, pad_to=PAD)
+    prob = inverse.Problem(clean, params, known=KNOWN, pad_to=PAD, **EXACT)
     x = np.array([15.6, 760.0, 420.0])
     h = 1e-4 * x
     pts = [x]
@@ -287,10 +291,11 @@ def test_cli_reconstruct_end_to_end(tmp_path, clean, capsys):
     clean.to_csv(marks)
     out = tmp_path / "out"
     code = main(["reconstruct", str(marks), "--known", "steering_wheel_angle=-1.5",
-                 "--out", str(out), "--no-cache"])  # fmt: skip
+                 "--out", str(out), "--no-cache", "--no-default-priors"])  # fmt: skip
     assert code == 0
     captured = capsys.readouterr()
-    assert "brake_torque_front" in captured.out and "skid-to-stop baseline" in captured.out
+    assert "brake_torque_front" in captured.out and "skid-formula baseline" in captured.out
+    assert "model parameters taken as exact" in captured.out
     assert "start 1" in captured.err  # progress
     rec = json.loads((out / "reconstruction.json").read_text())
     assert rec["unknowns"]["v0"]["value"] == pytest.approx(15.0, rel=5e-3)

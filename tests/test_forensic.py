@@ -1,0 +1,210 @@
+"""Forensic reconstruction (docs/model.md §8.6–8.9): priors, the uncertainty budget,
+intervals inside the bounds, marks that end at an impact, AR(1) residuals and the misfit
+warning — on marks the fitted model did not make (the shipped impact example: truth at a
+0.5 ms step, a 0.25 s pedal ramp the fit does not know, 5% noise correlated along the
+marks with 0.9). The coverage over many such cases is measured by
+``python -m benchmarks.forensic``.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import inverse
+import twqd_jax as tj
+from inverse._diagnostics import ar1_whiten_np, runs_z, significant_rho
+from inverse._loss import ar1_estimate, simulate_marks
+from inverse._priors import resolve_priors
+from twqd_jax.cli import main
+
+IMPACT_MARKS = inverse.EXAMPLE_IMPACT_MARKS
+TRUE_V0, TRUE_IMPACT_SPEED = 22.0, 10.0  # the file's header (scripts/make_example_marks.py)
+N_STARTS = 4  # fewer starts than the CLI's 8: the fits below share one compiled solver
+
+
+@pytest.fixture(scope="module")
+def params():
+    return tj.default_params("dry_asphalt")
+
+
+@pytest.fixture(scope="module")
+def impact_obs():
+    return inverse.load_marks(IMPACT_MARKS)
+
+
+@pytest.fixture(scope="module")
+def impact_fit(impact_obs, params):
+    return inverse.reconstruct(impact_obs, params, end="impact", impact_speed=(11.0, 2.0),
+                               n_starts=N_STARTS)  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------------
+# priors
+# ---------------------------------------------------------------------------------------
+def test_default_priors_and_updates(params):
+    """The defaults are centred on the caller's parameters; a user prior updates one, None
+    removes one, default_priors=False keeps only the user's; relative mode drops the wear
+    level (absorbed by the intensity scale) and a known field drops its prior."""
+    base = dict(unknowns=("v0",), known={}, relative=False)
+    pri = {p.name: p for p in resolve_priors(None, True, params, **base)}
+    assert set(pri) == set(inverse.DEFAULT_PRIORS)
+    assert pri["m"].mean == pytest.approx(float(params.vehicle.m))
+    assert pri["m"].sd == pytest.approx(0.05 * float(params.vehicle.m))
+    assert pri["m"].kind == "lognormal" and pri["wear_b"].kind == "normal"
+    assert pri["m"].scale == pytest.approx(math.sqrt(math.log1p(0.05**2)))
+    pri = {p.name: p for p in resolve_priors({"m": (1650.0, 80.0), "wear_b": None}, True,
+                                              params, **base)}  # fmt: skip
+    assert pri["m"].mean == 1650.0 and pri["m"].source == "user" and "wear_b" not in pri
+    assert resolve_priors(None, False, params, **base) == ()
+    rel = {p.name for p in resolve_priors(None, True, params, **dict(base, relative=True))}
+    assert "wear_a" not in rel
+    known = {p.name for p in resolve_priors(None, True, params, **dict(base, known={"ramp_time": 0.2}))}
+    assert "ramp_time" not in known
+
+
+@pytest.mark.parametrize("priors, match", [
+    ({"speed": (1.0, 1.0)}, "unknown name 'speed'"),
+    ({"hurst": (0.8, 0.05)}, "friction table"),
+    ({"m": (-5.0, 1.0)}, "mean > 0"),
+    ({"m": (1500.0, 0.0)}, "sd > 0"),
+    ({"m": "heavy"}, "pair"),
+    ({"mu_scale": (1.0, 0.1), "drag_factor": (0.7, 0.05)}, "not both"),
+    ({"impact_speed": (10.0, 2.0)}, "end='impact'"),
+])  # fmt: skip
+def test_prior_refusals(params, priors, match):
+    with pytest.raises(ValueError, match=match):
+        resolve_priors(priors, True, params, unknowns=("v0",), known={}, relative=False)
+
+
+def test_prior_on_a_known_field_is_refused(params):
+    with pytest.raises(ValueError, match="also given in known"):
+        resolve_priors({"ramp_time": (0.2, 0.1)}, True, params, unknowns=("v0",),
+                       known={"ramp_time": 0.2}, relative=False)  # fmt: skip
+
+
+def test_drag_factor_becomes_a_friction_scale_prior(params):
+    """A measured drag factor f is turned into a prior on mu_scale through the model's own
+    full-slide deceleration f1 (not μ = f): mean f/f1, the same relative spread. The
+    model's f1 on dry asphalt is close to its sliding μ at low speed (0.6–0.9)."""
+    pri = {p.name: p for p in resolve_priors({"drag_factor": (0.72, 0.036)}, True, params,
+                                              unknowns=("v0",), known={}, relative=False)}  # fmt: skip
+    f1 = 0.72 / pri["mu_scale"].mean
+    assert 0.6 < f1 < 0.9
+    assert pri["mu_scale"].sd / pri["mu_scale"].mean == pytest.approx(0.05, rel=1e-12)
+    assert "drag_factor" in pri["mu_scale"].source
+
+
+# ---------------------------------------------------------------------------------------
+# AR(1) and the runs test
+# ---------------------------------------------------------------------------------------
+def test_ar1_estimate_and_whitening():
+    """On an AR(1) sequence with ρ = 0.9 (3 000 values) the lag-one estimate is within 0.03
+    (its standard error is √((1 − ρ²)/n) ≈ 0.008) and the whitened sequence has lag-one
+    correlation below 0.05 and the innovations' variance; white noise gives ρ = 0."""
+    rng = np.random.default_rng(0)
+    n, rho = 3000, 0.9
+    x = np.empty(n)
+    x[0] = rng.standard_normal()
+    for i in range(1, n):
+        x[i] = rho * x[i - 1] + math.sqrt(1 - rho**2) * rng.standard_normal()
+    prev = np.concatenate([[0], np.arange(n - 1)])
+    has = np.concatenate([[0.0], np.ones(n - 1)])
+    est = ar1_estimate(x, prev, has)
+    assert est == pytest.approx(rho, abs=0.03)
+    e = ar1_whiten_np(x, prev, has, est)
+    assert abs(ar1_estimate(e, prev, has)) < 0.05
+    assert np.var(e) == pytest.approx(1.0, rel=0.1)
+    assert significant_rho(ar1_estimate(rng.standard_normal(n), prev, has), n - 1) == 0.0
+    wheel = np.zeros(n, int)
+    assert runs_z(x, np.ones(n, bool), wheel) < -10  # correlated signs: few runs
+    assert abs(runs_z(e, np.ones(n, bool), wheel)) < 3  # whitened: chance
+
+
+# ---------------------------------------------------------------------------------------
+# the time loop ends at the impact
+# ---------------------------------------------------------------------------------------
+def test_fit_loop_ends_at_the_impact(params):
+    """With impact_at, the fit's time loop freezes the vehicle where the longest observed
+    path passes the impact point: the final path lies within one step's travel past it and
+    the final speed is the simulated speed there (to the deceleration over that step)."""
+    man = tj.Maneuver(20.0, 0.0, 1000.0, 650.0)
+    p64 = jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64), params)
+    table = tj.friction_table(p64)
+    dt = tj.DEFAULT_DT
+    lo = np.arange(0.0, 20.0, 0.5)
+    f, info = jax.jit(lambda: simulate_marks(
+        p64, man, table, np.zeros(lo.size, int), lo, lo + 0.5, dt=jnp.asarray(dt), n_steps=1200,
+        impact_at=15.0, seen=jnp.ones(4)))()  # fmt: skip
+    path = float(np.max(info["path_end"]))
+    assert 15.0 <= path < 15.0 + 20.0 * dt
+    traj = tj.simulate(p64, man, dt=dt)
+    k = int(np.argmax(np.max(np.asarray(traj.path_length), axis=1) >= 15.0))
+    assert float(info["speed_end"]) == pytest.approx(float(np.hypot(traj.u[k], traj.v[k])), abs=0.05)
+    assert abs(int(info["steps"]) - k) <= 1
+
+
+# ---------------------------------------------------------------------------------------
+# an impact case the model did not make
+# ---------------------------------------------------------------------------------------
+def test_impact_case_recovered_with_its_budget(impact_fit, impact_obs):
+    """The shipped impact example with an impact-speed prior of sd 2 m/s (mean 1 m/s off the
+    truth): v0 within 5% (the target; measured +2.0%) and the impact speed within 2 m/s;
+    every nuisance is listed; the budget of each unknown sums to 1; every interval lies
+    inside its bounds. (Whether the intervals cover is a property of many cases:
+    benchmarks/forensic.py; on this one the v0 interval [22.04, 22.85] m/s just misses.)"""
+    rec = impact_fit
+    assert rec.values["v0"] == pytest.approx(TRUE_V0, rel=0.05)
+    assert rec.values["impact_speed"] == pytest.approx(TRUE_IMPACT_SPEED, abs=2.0)
+    assert set(inverse.DEFAULT_PRIORS) <= set(rec.unknowns)
+    for name, shares in rec.budget.items():
+        assert sum(shares.values()) == pytest.approx(1.0, abs=1e-9), name
+        assert "prior impact_speed" in shares or name not in ("v0", "impact_speed")
+    prob = inverse.Problem(impact_obs, rec.params, end="impact", impact_speed=(11.0, 2.0))
+    for j, name in enumerate(prob.names):
+        lo, hi = prob.bounds[j]
+        assert lo <= rec.ci95[j, 0] <= rec.values[name] <= rec.ci95[j, 1] <= hi, name
+    assert rec.info["end"] == "impact" and rec.info["readings_dropped"] == 0
+    d = rec.to_dict()
+    assert d["unknowns"]["impact_speed"]["unit"] == "m/s"
+    assert d["unknowns"]["v0"]["budget"]["measurement noise"] > 0
+
+
+def test_priors_widen_the_interval(impact_fit, impact_obs, params):
+    """Taking the model parameters as exact gives a narrower interval than carrying them as
+    priors (the point of the priors), and the result says which it did."""
+    exact = inverse.reconstruct(impact_obs, params, end="impact", impact_speed=(11.0, 2.0),
+                                n_starts=N_STARTS, default_priors=False)  # fmt: skip
+    j, i = impact_fit.unknowns.index("v0"), exact.unknowns.index("v0")
+    assert impact_fit.std[j] > 1.5 * exact.std[i]
+    assert any("taken as exact" in n for n in exact.notes)
+    assert any("marginal over the priors" in n for n in impact_fit.notes)
+
+
+def test_impact_marks_fitted_as_a_stop_are_flagged(impact_obs, params):
+    """Marks that stop at an impact (no reading past their dark end), fitted as a stop:
+    the result warns that the model does not explain them and suggests end='impact'."""
+    rec = inverse.reconstruct(impact_obs, params, n_starts=N_STARTS)
+    assert not rec.explained
+    assert any("end='impact'" in w for w in rec.warnings), rec.warnings
+
+
+def test_cli_impact_options(tmp_path, capsys):
+    """The CLI's impact and prior options with units; warnings on stderr; bad combinations
+    refused with status 2 before any computation."""
+    out = tmp_path / "out"
+    code = main(["reconstruct", IMPACT_MARKS, "--end", "impact", "--impact-speed", "40 km/h",
+                 "--impact-speed-sd", "7 km/h", "--starts", str(N_STARTS), "--prior",
+                 "m=1500,75", "--out", str(out), "--no-plot", "--no-cache"])  # fmt: skip
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    assert "impact_speed" in cap.out and "uncertainty budget" in cap.out
+    assert "WARNING" not in cap.out
+    assert (out / "reconstruction.json").exists()
+    assert main(["reconstruct", IMPACT_MARKS, "--impact-at", "30", "--no-cache"]) == 2
+    assert "needs --end impact" in capsys.readouterr().err
+    assert main(["reconstruct", IMPACT_MARKS, "--end", "impact", "--impact-speed", "40 km/h",
+                 "--no-cache"]) == 2  # fmt: skip
+    assert "go together" in capsys.readouterr().err
