@@ -35,11 +35,15 @@ RUNS_Z = 3.0  # runs-test z below −this warns
 RHO_MAX = 0.98  # the AR(1) correlation used is capped here
 
 
-def ar1_whiten_np(r, prev, has_prev, rho):
-    """NumPy twin of :func:`inverse._loss.whiten` (same formula)."""
+def ar1_estimate(r, prev, has_prev) -> float:
+    """Lag-one correlation of the residuals of neighbouring readings (0 if there are
+    none): Σ r_i r_{i−1} / Σ r_i² over the pairs within a wheel (``prev``, ``has_prev`` as
+    in :func:`inverse._loss.whiten`)."""
     r = np.asarray(r, float)
-    rp = rho * np.asarray(has_prev, float)
-    return (r - rp * r[np.asarray(prev)]) / np.sqrt(1.0 - rp * rp)
+    sel = np.asarray(has_prev, float) > 0
+    num = float(np.sum(r[sel] * r[np.asarray(prev)[sel]]))
+    den = float(np.sum(r[sel] ** 2))
+    return num / den if den > 0 else 0.0
 
 
 def significant_rho(rho_hat: float, n_pairs: int) -> float:
@@ -89,12 +93,12 @@ def mark_end_open(obs) -> tuple[bool, float]:
     return bool(tj.mark_visible(d[-1:], peak)[0]), share
 
 
-def misfit(prob, e, r_data, f, path_end, *, s2, rho, use_sigma, dof) -> dict:
+def misfit(prob, e, f, path_end, *, s2, rho, use_sigma, dof) -> dict:
     """The misfit verdict of one fit (module docstring).
 
     Args:
         prob: the :class:`~inverse.Problem`.  e: (m,) whitened residuals (unit variance
-            if the noise model holds).  r_data: (m,) residuals before whitening.
+            if the noise model holds).
         f: (m,) fitted cell means [kg/m].  path_end: (4,) fitted path at the end [m].
         s2: residual variance of ``e`` (1 with a sigma column).  rho: AR(1) correlation
             used.  use_sigma: the file gave sigmas.  dof: degrees of freedom.

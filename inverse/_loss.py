@@ -160,15 +160,3 @@ def whiten(r, prev, has_prev, rho):
     """
     rp = rho * has_prev
     return (r - rp * r[prev]) / jnp.sqrt(1.0 - rp * rp)
-
-
-def ar1_estimate(r, prev, has_prev) -> float:
-    """Lag-one correlation of the residuals of neighbouring readings (NumPy; 0 if there
-    are none): Σ r_i r_{i−1} / Σ r_i² over the pairs within a wheel."""
-    import numpy as np
-
-    r = np.asarray(r, float)
-    sel = np.asarray(has_prev, float) > 0
-    num = float(np.sum(r[sel] * r[np.asarray(prev)[sel]]))
-    den = float(np.sum(r[sel] ** 2))
-    return num / den if den > 0 else 0.0

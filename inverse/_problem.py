@@ -32,6 +32,7 @@ from ._priors import FRICTION_SCALE, IMPACT_SPEED, P_REF, param_group, prior_bou
 
 DEFAULT_UNKNOWNS = ("v0", "brake_torque_front", "brake_torque_rear")
 ENDS = ("rest", "impact")
+NOISE = "measurement noise"  # the readings' row group (Problem.row_groups, the budget)
 UNKNOWN_NAMES = tuple(tj.MANEUVER_TABLE) + (FRICTION_SCALE,)
 DEFAULT_BOUNDS = {name: (info.fit_lo, info.fit_hi) for name, info in tj.MANEUVER_TABLE.items()}
 DEFAULT_BOUNDS[FRICTION_SCALE] = (0.3, 2.0)
@@ -327,11 +328,7 @@ class Problem:
         self.priors = tuple(pr for pr in self.priors if pr.name != IMPACT_SPEED)
         nuisances = tuple(pr.name for pr in self.priors if pr.name not in self.primary)
         self.names = self.primary + nuisances
-        user_bounds = dict(bounds or {})
-        for k in user_bounds:
-            if k not in UNKNOWN_NAMES:
-                raise ValueError(f"bounds: {k!r} is not one of {', '.join(UNKNOWN_NAMES)}")
-        b = [tuple(x) for x in check_bounds(self.primary, user_bounds)]
+        b = [tuple(x) for x in check_bounds(self.primary, bounds)]
         by_name = {pr.name: pr for pr in self.priors}
         b += [prior_bounds(by_name[n]) for n in nuisances]
         self.bounds = np.array(b, dtype=float)
@@ -386,7 +383,6 @@ class Problem:
         has_prev[1:m][same] = 1.0
         seen = np.zeros(4)
         seen[np.unique(obs.wheel)] = 1.0
-        self.prior_rows = tuple(self.names.index(pr.name) for pr in self.priors)
         imp_mean, imp_sd = self.impact_prior or (0.0, 1.0)
         self.data = dict(
             base=jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float64), self.base),
@@ -402,7 +398,8 @@ class Problem:
             len_mask=jnp.asarray(len_mask), w_len=jnp.asarray(0.0),
             w_data=jnp.asarray(1.0), rho=jnp.asarray(0.0),
             prev=jnp.asarray(prev), has_prev=jnp.asarray(has_prev), seen=jnp.asarray(seen),
-            prior_idx=jnp.asarray(np.array(self.prior_rows, dtype=int)),
+            prior_idx=jnp.asarray(np.array([self.names.index(pr.name) for pr in self.priors],
+                                           dtype=int)),
             prior_log=jnp.asarray(np.array([pr.kind == "lognormal" for pr in self.priors], bool)),
             prior_center=jnp.asarray(np.array([pr.center for pr in self.priors], float)),
             prior_scale=jnp.asarray(np.array([pr.scale for pr in self.priors], float)),
@@ -410,8 +407,21 @@ class Problem:
             w_imp=jnp.asarray(1.0 if self.impact_prior is not None else 0.0),
             imp_mean=jnp.asarray(float(imp_mean)), imp_sd=jnp.asarray(float(imp_sd)),
         )  # fmt: skip
-        # row layout of the residual vector
-        self.n_rows = M + 4 + len(self.priors) + 1
+
+    def row_groups(self) -> dict:
+        """Row slices of the residual vector of :func:`residuals_theta` by source: the
+        readings (``"measurement noise"``, the real ones only), then ``"prior <name>"`` for
+        each prior and ``"prior impact_speed"`` if there is one (the padding, the guide rows
+        and an unused impact row are left out)."""
+        M = int(self.data["y"].shape[0])
+        groups = {NOISE: slice(0, self.m)}
+        k = M + 4  # after the padded readings and the four guide rows
+        for pr in self.priors:
+            groups[f"prior {pr.name}"] = slice(k, k + 1)
+            k += 1
+        if self.impact_prior is not None:
+            groups["prior impact_speed"] = slice(k, k + 1)
+        return groups
 
     @property
     def impact(self) -> bool:

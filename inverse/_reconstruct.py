@@ -18,11 +18,11 @@ import numpy as np
 
 import twqd_jax as tj
 
-from ._diagnostics import ar1_whiten_np, misfit, significant_rho
-from ._loss import DEFAULT_FLOOR, DEFAULT_REL
+from ._diagnostics import ar1_estimate, misfit, significant_rho
+from ._loss import DEFAULT_FLOOR, DEFAULT_REL, whiten
 from ._observations import DEFAULT_DT
 from ._priors import IMPACT_SPEED
-from ._problem import DEFAULT_UNKNOWNS, FRICTION_SCALE, Problem, _assemble, dtheta_dz, \
+from ._problem import DEFAULT_UNKNOWNS, FRICTION_SCALE, NOISE, Problem, _assemble, dtheta_dz, \
     sigmoid_np, theta_from_z
 from ._result import Reconstruction
 from ._solver import MAX_ITER, best_start, problem_starts, solve
@@ -30,7 +30,6 @@ from ._solver import MAX_ITER, best_start, problem_starts, solve
 MAX_HORIZON = 150.0  # s: the observation horizon is doubled at most up to this
 NOISE_REFITS = 3  # refits with the estimated noise level and correlation, at most
 Z95 = 1.959963984540054
-NOISE = "measurement noise"
 
 
 def _short(prob, out, best) -> bool:
@@ -47,10 +46,8 @@ def _noise(prob, out, best, p):
     r = out["aux"]["r_data"][best][:m]
     prev = np.asarray(prob.data["prev"])[:m]
     has_prev = np.asarray(prob.data["has_prev"])[:m]
-    from ._loss import ar1_estimate
-
     rho = significant_rho(ar1_estimate(r, prev, has_prev), int(has_prev.sum()))
-    e = ar1_whiten_np(r, prev, has_prev, rho)
+    e = np.asarray(whiten(r, prev, has_prev, rho))
     dof = m - p - (1 if prob.relative else 0)
     if dof <= 0:
         raise ValueError(f"need more readings ({m}) than unknowns ({p}) to estimate the noise")
@@ -284,27 +281,18 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
             f"{prob.duration:g} s horizon"
         )
 
-    # the Jacobian in physical units, by row group
-    m, M = prob.m, int(prob.data["y"].shape[0])
+    # the Jacobian in physical units, by row group; the readings' rows were weighted by
+    # 1/√s2_used: reweight them by the final estimate
+    m = prob.m
     s2, rho, e, dof = _noise(prob, out, best, p)
     dz = np.maximum(dtheta_dz(z, lo, hi), 1e-300)
-    Jz = out["J"][best]
-    J = Jz / dz[None, :]
+    J = out["J"][best] / dz[None, :]
     r_all = out["r"][best]
-    # the readings' rows were weighted by 1/√s2_used: reweight by the final estimate
-    w = np.sqrt(s2_used / s2)
-    groups = {NOISE: J[:m] * w}
-    rows_r = [r_all[:m] * w]
-    for i, pr in enumerate(prob.priors):
-        k = M + 4 + i
-        groups[f"prior {pr.name}"] = J[k : k + 1]
-        rows_r.append(r_all[k : k + 1])
-    if prob.impact_prior is not None:
-        k = M + 4 + len(prob.priors)
-        groups["prior impact_speed"] = J[k : k + 1]
-        rows_r.append(r_all[k : k + 1])
+    rows = prob.row_groups()
+    w = {g: np.sqrt(s2_used / s2) if g == NOISE else 1.0 for g in rows}
+    groups = {g: J[sl] * w[g] for g, sl in rows.items()}
     J_all = np.concatenate(list(groups.values()), axis=0)
-    r_rows = np.concatenate(rows_r)
+    r_rows = np.concatenate([r_all[sl] * w[g] for g, sl in rows.items()])
     unc = tj.gauss_newton_uncertainty(J_all, r_rows, names, theta, residual_variance=1.0)
     cov = unc.covariance
     # intervals in the solver's bounded coordinates, so they respect the bounds
@@ -345,8 +333,8 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     # does the model explain the marks?
     k = float(out["aux"]["k"][best])
     f = out["aux"]["f"][best][:m]
-    verdict = misfit(prob, e, out["aux"]["r_data"][best][:m], f, out["aux"]["path_end"][best],
-                     s2=s2, rho=rho, use_sigma=prob.obs.sigma is not None, dof=dof)  # fmt: skip
+    verdict = misfit(prob, e, f, out["aux"]["path_end"][best], s2=s2, rho=rho,
+                     use_sigma=prob.obs.sigma is not None, dof=dof)  # fmt: skip
     warnings += verdict["warnings"]
     notes = list(verdict["notes"])
     if not prob.priors:

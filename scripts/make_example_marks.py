@@ -39,6 +39,16 @@ FLOOR = 0.01  # additive, fraction of the peak
 SEED = 20240611
 
 
+def _write(obs, name, header):
+    """Write ``obs`` to inverse/data/``name`` in the mark-file format, with ``header``
+    (comment lines) first; returns the path."""
+    out = Path(__file__).resolve().parents[1] / "inverse" / "data" / name
+    obs.to_csv(out)
+    body = out.read_text()
+    out.write_text(header + body)
+    return out
+
+
 def main():
     params = tj.default_params("dry_asphalt")
     traj = tj.simulate(params, TRUTH, dt=1e-3)
@@ -50,19 +60,14 @@ def main():
     add = np.asarray(jax.random.normal(key_add, (clean.n,))) * FLOOR * float(np.max(clean.deposit))
     dep = np.maximum(noisy.deposit + add, 0.0)
     obs = inverse.MarkObservation(clean.wheel, clean.s, dep, None, "example")
-    out = Path(__file__).resolve().parents[1] / "inverse" / "data" / "example_marks.csv"
-    obs.to_csv(out)
-    with open(out) as fh:
-        body = fh.read()
-    with open(out, "w") as fh:
-        fh.write(
-            "# twqd-jax example mark file (synthetic, scripts/make_example_marks.py)\n"
-            f"# truth: v0 = {float(TRUTH.v0)} m/s, steering 0 rad, brake torque "
-            f"{float(TRUTH.brake_torque_front):.0f}/{float(TRUTH.brake_torque_rear):.0f} N m per "
-            "front/rear wheel, dry asphalt\n"
-            f"# readings every {SPACING} m, {NOISE:.0%} multiplicative + {FLOOR:.0%}-of-peak additive "
-            "noise; deposit in kg/m\n" + body
-        )
+    out = _write(obs, "example_marks.csv", (
+        "# twqd-jax example mark file (synthetic, scripts/make_example_marks.py)\n"
+        f"# truth: v0 = {float(TRUTH.v0)} m/s, steering 0 rad, brake torque "
+        f"{float(TRUTH.brake_torque_front):.0f}/{float(TRUTH.brake_torque_rear):.0f} N m per "
+        "front/rear wheel, dry asphalt\n"
+        f"# readings every {SPACING} m, {NOISE:.0%} multiplicative + {FLOOR:.0%}-of-peak additive "
+        "noise; deposit in kg/m\n"
+    ))  # fmt: skip
     print(f"wrote {out}: {obs.n} readings, marks {obs.mark_lengths()}")
     impact_case(params)
 
@@ -82,21 +87,16 @@ def impact_case(params):
     s = np.arange(0.0, impact_at, SPACING)
     obs = inverse.synthesize(params, IMPACT_TRUTH, s, dt=5e-4, noise=NOISE, correlation=0.9,
                              key=jax.random.PRNGKey(IMPACT_SEED))  # fmt: skip
-    out = Path(__file__).resolve().parents[1] / "inverse" / "data" / "example_impact_marks.csv"
-    obs.to_csv(out)
-    with open(out) as fh:
-        body = fh.read()
-    with open(out, "w") as fh:
-        fh.write(
-            "# twqd-jax example mark file ending at an impact (synthetic, "
-            "scripts/make_example_marks.py)\n"
-            f"# truth: v0 = {float(IMPACT_TRUTH.v0)} m/s, brake torque "
-            f"{float(IMPACT_TRUTH.brake_torque_front):.0f}/{float(IMPACT_TRUTH.brake_torque_rear):.0f}"
-            f" N m, ramp {float(IMPACT_TRUTH.ramp_time)} s, dry asphalt; impact at "
-            f"{impact_at:.2f} m at {speed[k]:.2f} m/s\n"
-            f"# readings every {SPACING} m up to the impact, {NOISE:.0%} multiplicative noise, "
-            "AR(1) correlation 0.9; deposit in kg/m\n" + body
-        )
+    out = _write(obs, "example_impact_marks.csv", (
+        "# twqd-jax example mark file ending at an impact (synthetic, "
+        "scripts/make_example_marks.py)\n"
+        f"# truth: v0 = {float(IMPACT_TRUTH.v0)} m/s, brake torque "
+        f"{float(IMPACT_TRUTH.brake_torque_front):.0f}/{float(IMPACT_TRUTH.brake_torque_rear):.0f}"
+        f" N m, ramp {float(IMPACT_TRUTH.ramp_time)} s, dry asphalt; impact at "
+        f"{impact_at:.2f} m at {speed[k]:.2f} m/s\n"
+        f"# readings every {SPACING} m up to the impact, {NOISE:.0%} multiplicative noise, "
+        "AR(1) correlation 0.9; deposit in kg/m\n"
+    ))  # fmt: skip
     print(f"wrote {out}: {obs.n} readings, impact at {impact_at:.2f} m, {speed[k]:.2f} m/s")
 
 

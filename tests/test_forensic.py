@@ -15,8 +15,8 @@ import pytest
 
 import inverse
 import twqd_jax as tj
-from inverse._diagnostics import ar1_whiten_np, runs_z, significant_rho
-from inverse._loss import ar1_estimate, simulate_marks
+from inverse._diagnostics import ar1_estimate, runs_z, significant_rho
+from inverse._loss import simulate_marks, whiten
 from inverse._priors import resolve_priors
 from twqd_jax.cli import main
 
@@ -114,7 +114,7 @@ def test_ar1_estimate_and_whitening():
     has = np.concatenate([[0.0], np.ones(n - 1)])
     est = ar1_estimate(x, prev, has)
     assert est == pytest.approx(rho, abs=0.03)
-    e = ar1_whiten_np(x, prev, has, est)
+    e = np.asarray(whiten(x, prev, has, est))
     assert abs(ar1_estimate(e, prev, has)) < 0.05
     assert np.var(e) == pytest.approx(1.0, rel=0.1)
     assert significant_rho(ar1_estimate(rng.standard_normal(n), prev, has), n - 1) == 0.0

@@ -89,12 +89,18 @@ def add_parser(subparsers):
     return p
 
 
+def _split(item, option, form):
+    """``NAME=VALUE`` of a repeatable option, stripped, or ``ValueError`` naming it."""
+    if "=" not in item:
+        raise ValueError(f"{option} must be {form}, got {item!r}")
+    name, value = item.split("=", 1)
+    return name.strip(), value.strip()
+
+
 def _parse_known(items):
     known = {}
     for item in items:
-        if "=" not in item:
-            raise ValueError(f"--known must be NAME=VALUE, got {item!r}")
-        name, value = (x.strip() for x in item.split("=", 1))
+        name, value = _split(item, "--known", "NAME=VALUE")
         if name not in inverse.UNKNOWN_NAMES:
             names = ", ".join(inverse.UNKNOWN_NAMES)
             raise ValueError(f"--known: unknown name {name!r} (use {names})")
@@ -105,9 +111,7 @@ def _parse_known(items):
 def _parse_priors(items):
     priors = {}
     for item in items:
-        if "=" not in item:
-            raise ValueError(f"--prior must be NAME=MEAN,SD or NAME=none, got {item!r}")
-        name, value = (x.strip() for x in item.split("=", 1))
+        name, value = _split(item, "--prior", "NAME=MEAN,SD or NAME=none")
         if value.lower() == "none":
             priors[name] = None
             continue
