@@ -29,6 +29,7 @@ from ._solver import MAX_ITER, best_start, problem_starts, solve
 
 MAX_HORIZON = 150.0  # s: the observation horizon is doubled at most up to this
 NOISE_REFITS = 3  # refits with the estimated noise level and correlation, at most
+STAGE_B_V0 = (1.0, 0.86, 0.93, 1.07, 1.14)  # v0 factors of stage B's starts
 Z95 = 1.959963984540054
 
 
@@ -73,6 +74,26 @@ def _budget(J_groups, cov, grad=None) -> dict:
     total = sum(out.values())
     with np.errstate(invalid="ignore", divide="ignore"):
         return {k: np.where(total > 0, v / total, np.nan) for k, v in out.items()}
+
+
+def _stage_b_starts(prob, theta):
+    """Starts of stage B (S, p): stage A's best point with v0 scaled by each factor of
+    :data:`STAGE_B_V0` and both torques by its square (the same mark length at the
+    brake-limited deceleration, :func:`twqd_jax.brake_torque_for`), inside the bounds.
+    With the nuisances free, the misfit along the mark-length valley has several minima;
+    stage A's point, fitted with the nuisances at their means, need not be in the best
+    one (measured on validation cases: the truth's loss below that of the minimum
+    reached from stage A alone, 10% away in v0)."""
+    out = np.repeat(theta[None, :], len(STAGE_B_V0), axis=0)
+    for i, f in enumerate(STAGE_B_V0):
+        for j, n in enumerate(prob.names):
+            if n == "v0":
+                out[i, j] *= f
+            elif n in ("brake_torque_front", "brake_torque_rear"):
+                out[i, j] *= f * f
+    lo, hi = prob.bounds[:, 0], prob.bounds[:, 1]
+    pad = 1e-3 * (hi - lo)
+    return np.clip(out, lo + pad, hi - pad)
 
 
 def _params_at_means(prob):
@@ -246,19 +267,19 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         th = out["theta"][best_start(out)]
         theta_b = np.array([th[prob_a.names.index(n)] if n in prob_a.names else
                             next(pr.mean for pr in prob.priors if pr.name == n) for n in names])  # fmt: skip
-        say(f"adding the nuisances {', '.join(nuis)} from the best start (noise level "
-            f"s2 = {s2_used:.3g}, AR(1) rho = {rho_used:.2f})")  # fmt: skip
-        out = solve(prob, theta_b[None, :], max_iter=max_iter, guide_iter=0,
-                    data=prob.with_noise(s2_used, rho_used))  # fmt: skip
+        starts_b = _stage_b_starts(prob, theta_b)
+        say(f"adding the nuisances {', '.join(nuis)} from the best start, v0 scaled by "
+            f"{', '.join(f'{f:g}' for f in STAGE_B_V0)} (noise level s2 = {s2_used:.3g}, "
+            f"AR(1) rho = {rho_used:.2f})")  # fmt: skip
+        out = solve(prob, starts_b, max_iter=max_iter, data=prob.with_noise(s2_used, rho_used))
     for _ in range(NOISE_REFITS):
         s2, rho, _, _ = _noise(prob, out, best_start(out), p)
         stable = abs(rho - rho_used) < 0.02 and (not prob.priors or abs(s2 / s2_used - 1) < 0.1)
         if stable or s2 < 1e-12:  # (an exact fit: no noise to estimate)
             break
         say(f"refitting with the residuals' noise level s2 = {s2:.3g} and AR(1) rho = {rho:.2f}")
-        z0 = out["z"][best_start(out)][None, :]
-        if not nuis:  # every start from the best point: they agree at once (one compile)
-            z0 = np.repeat(z0, int(n_starts), axis=0)
+        # every start from the best point: they agree at once (the stage's one compile)
+        z0 = np.repeat(out["z"][best_start(out)][None, :], out["z"].shape[0], axis=0)
         out = solve(prob, None, max_iter=max_iter, guide_iter=0,
                     data=prob.with_noise(s2, rho), z0=z0)  # fmt: skip
         s2_used, rho_used = s2, rho
