@@ -185,8 +185,9 @@ def test_priors_widen_the_interval(impact_fit, impact_obs, params):
 
 def test_impact_marks_fitted_as_a_stop_are_flagged(impact_obs, params):
     """Marks that stop at an impact (no reading past their dark end), fitted as a stop:
-    the result warns that the model does not explain them and suggests end='impact'."""
-    rec = inverse.reconstruct(impact_obs, params, n_starts=N_STARTS)
+    the result warns that the model does not explain them and suggests end='impact'. (The
+    verdict does not depend on the priors; without them the fit is one stage, 3× cheaper.)"""
+    rec = inverse.reconstruct(impact_obs, params, n_starts=N_STARTS, default_priors=False)
     assert not rec.explained
     assert any("end='impact'" in w for w in rec.warnings), rec.warnings
 
