@@ -15,8 +15,9 @@ Modules, each importing only those above it: :mod:`~inverse._observations` (mark
 synthetic marks, the observation operator), :mod:`~inverse._baseline` (skid formulas),
 :mod:`~inverse._loss` (forward model and noise model), :mod:`~inverse._priors` (uncertain
 inputs as priors), :mod:`~inverse._problem` (unknowns, bounds, data arrays, residuals),
-:mod:`~inverse._diagnostics` (does the model explain the marks?), :mod:`~inverse._solver` (multi-start Levenberg–Marquardt
-on :func:`twqd_jax.lm_step`, start design), :mod:`~inverse._result` (the
+:mod:`~inverse._diagnostics` (does the model explain the marks?), :mod:`~inverse._solver`
+(multi-start Levenberg–Marquardt on :func:`twqd_jax.lm_step`, start design),
+:mod:`~inverse._profile` (the profile likelihood of v0), :mod:`~inverse._result` (the
 :class:`Reconstruction` and its JSON), :mod:`~inverse._report` (table, plot),
 :mod:`~inverse._reconstruct` (:func:`reconstruct`). Only :mod:`twqd_jax`'s public names
 are used.
@@ -35,6 +36,7 @@ from ._baseline import (
 )
 from ._observations import DEFAULT_DT, WHEELS, MarkObservation, load_marks, synthesize
 from ._priors import DEFAULT_PRIORS, P_REF, Prior
+from ._profile import CHI2_95
 from ._problem import DEFAULT_BOUNDS, DEFAULT_UNKNOWNS, ENDS, UNITS, UNKNOWN_NAMES, Problem
 from ._reconstruct import reconstruct
 from ._report import format_budget, format_table, plot_fit
@@ -46,6 +48,7 @@ EXAMPLE_IMPACT_MARKS = str(_files(__name__) / "data" / "example_impact_marks.csv
 """Path of the shipped example whose marks end at an impact (``--end impact``)."""
 
 __all__ = [
+    "CHI2_95",
     "DEFAULT_BOUNDS",
     "DEFAULT_DT",
     "DEFAULT_PRIORS",

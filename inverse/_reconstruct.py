@@ -3,14 +3,16 @@
 The entry point :func:`reconstruct` (docs/model.md §8): set up the :class:`Problem`, seed
 the starts, run the solver (:mod:`inverse._solver`), redo it with a longer observation
 horizon if the fitted vehicle had not stopped, refit with the noise level and the AR(1)
-correlation estimated from the residuals (:mod:`inverse._diagnostics`), and report the
-best start with its Gauss–Newton (Laplace) uncertainty marginal over the priors
+correlation estimated from the residuals (:mod:`inverse._diagnostics`), profile the
+misfit in v0 (:mod:`inverse._profile`: v0's interval and estimate), and report the
+estimate with its Gauss–Newton (Laplace) uncertainty marginal over the priors
 (:func:`twqd_jax.gauss_newton_uncertainty`), the uncertainty budget, the misfit verdict
 and the skid-formula baseline.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import jax
@@ -22,8 +24,9 @@ from ._diagnostics import ar1_estimate, misfit, significant_rho
 from ._loss import DEFAULT_FLOOR, DEFAULT_REL, whiten
 from ._observations import DEFAULT_DT
 from ._priors import IMPACT_SPEED
+from ._profile import profile_interval, profile_v0
 from ._problem import DEFAULT_UNKNOWNS, FRICTION_SCALE, NOISE, Problem, _assemble, dtheta_dz, \
-    sigmoid_np, theta_from_z
+    sigmoid_np, theta_from_z, z_from_theta
 from ._result import Reconstruction
 from ._solver import MAX_ITER, best_start, problem_starts, solve
 
@@ -74,6 +77,20 @@ def _budget(J_groups, cov, grad=None) -> dict:
     total = sum(out.values())
     with np.errstate(invalid="ignore", divide="ignore"):
         return {k: np.where(total > 0, v / total, np.nan) for k, v in out.items()}
+
+
+def _v0_sd(prob, out, best, w_noise) -> float:
+    """Gauss–Newton (Laplace) std of v0 [m/s] at start ``best`` of ``out``, the readings'
+    rows reweighted by ``w_noise`` (the first step of the profile)."""
+    lo, hi = prob.bounds[:, 0], prob.bounds[:, 1]
+    J = out["J"][best] / np.maximum(dtheta_dz(out["z"][best], lo, hi), 1e-300)[None, :]
+    rows = prob.row_groups()
+    J = np.concatenate([J[sl] * (w_noise if g == NOISE else 1.0) for g, sl in rows.items()])
+    try:
+        cov = np.linalg.pinv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return float("nan")
+    return float(np.sqrt(max(cov[prob.names.index("v0"), prob.names.index("v0")], 0.0)))
 
 
 def _stage_b_starts(prob, theta):
@@ -142,7 +159,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
                 relative=False, n_starts=8, seed=0, dt=DEFAULT_DT, max_iter=MAX_ITER,
                 rel=DEFAULT_REL, floor=DEFAULT_FLOOR, duration=None, pad_to=None,
                 priors=None, default_priors=True, end="rest", impact_at=None,
-                impact_speed=None, progress=None) -> Reconstruction:  # fmt: skip
+                impact_speed=None, profile=True, progress=None) -> Reconstruction:  # fmt: skip
     """Reconstruct the manoeuvre (speed, braking, ...) that laid the observed marks.
 
     Args:
@@ -183,6 +200,11 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
             (default: the end of the longest mark); readings past it are not compared.
         impact_speed: (mean, sd) of the speed at the impact [m/s], a prior from a
             momentum or crush analysis (end="impact" only).
+        profile: take the 95% interval of v0 from its profile likelihood
+            (:mod:`inverse._profile`: every other unknown refitted at each v0 of a grid,
+            about 10–20 extra fits) instead of the local curvature alone, and refit if
+            the profile finds a lower misfit. ``False``: the Laplace interval (faster;
+            too narrow where the misfit along the mark-length valley is flat).
         progress: optional callable taking one string per stage (the CLI prints them).
 
     Returns:
@@ -283,6 +305,28 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         out = solve(prob, None, max_iter=max_iter, guide_iter=0,
                     data=prob.with_noise(s2, rho), z0=z0)  # fmt: skip
         s2_used, rho_used = s2, rho
+    # the profile likelihood of v0 (inverse._profile): the interval where the misfit
+    # along the mark-length valley is not quadratic, and the estimate as its median (the
+    # fit may have stopped in any bump of that valley)
+    prof = None
+    if profile and "v0" in prob.primary and p > 1:
+        b = best_start(out)
+        s2_now = _noise(prob, out, b, p)[0]
+        w_noise = math.sqrt(s2_used / s2_now) if s2_now > 0 else 1.0
+        say("profiling the misfit in v0 (every other unknown refitted at each v0)")
+        prof = profile_v0(obs, params, setup, prob, out["theta"][b],
+                          sd=_v0_sd(prob, out, b, w_noise), data_args=(s2_used, rho_used),
+                          w_noise=w_noise, J=out["J"][b], say=say)  # fmt: skip
+        # the estimate is the profile's median with the others fitted there: evaluate the
+        # full problem at it (zero iterations: its Jacobian, residuals, diagnostics)
+        med = prof["median"]
+        conv_fit = bool(out["converged"][b]) and bool(med["converged"])
+        it_fit = int(out["it"][b])
+        z_med = z_from_theta(med["theta"], prob.bounds[:, 0], prob.bounds[:, 1])
+        out = solve(prob, None, max_iter=0, guide_iter=0, data=prob.with_noise(s2_used, rho_used),
+                    z0=np.repeat(z_med[None, :], out["z"].shape[0], axis=0))  # fmt: skip
+        out["converged"] = np.full(out["z"].shape[0], conv_fit)
+        out["it"] = np.full(out["z"].shape[0], it_fit)
     t_solve = time.perf_counter() - t0
     say(f"solver: {t_solve:.2f} s")
     best = best_start(out)
@@ -326,6 +370,28 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     for j, n in enumerate(names):
         budget[n] = {g: float(v[j]) for g, v in shares.items() if float(v[j]) > 0 or g == NOISE}
     std = np.array(unc.std, float)
+    prof_info = None
+    if prof is not None:
+        j = names.index("v0")
+        lo_p, hi_p, closed_lo, closed_hi = profile_interval(prof["v0"], prof["loss"], lo[j], hi[j])
+        sd_p = (hi_p - lo_p) / (2.0 * Z95)
+        prof_info = dict(v0=prof["v0"].tolist(),
+                         delta_loss=(prof["loss"] - np.min(prof["loss"])).tolist(),
+                         median=float(prof["median"]["v0"]),
+                         fit_v0=float(prof["v0"][prof["map_index"]]),
+                         converged=prof["converged"].tolist(), ci95=[lo_p, hi_p],
+                         laplace_std=float(std[j]), laplace_ci95=ci95[j].tolist())  # fmt: skip
+        if np.isfinite(sd_p) and sd_p > 0 and np.isfinite(std[j]) and std[j] > 0:
+            scale = np.ones(p)
+            scale[j] = sd_p / std[j]
+            cov = cov * np.outer(scale, scale)
+            std[j] = sd_p
+        ci95[j] = [lo_p, hi_p]
+        for name, closed in (("lower", closed_lo), ("upper", closed_hi)):
+            if not closed:
+                warnings.append(f"the profile of v0 did not rise to its 95% level on the "
+                                f"{name} side within the grid: that end of the interval "
+                                f"is a bound, not an estimate")  # fmt: skip
     values = dict(zip(names, (float(x) for x in theta)))
     reported = list(names)
     cov_rep = np.array(cov, float)
@@ -334,6 +400,14 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         v_imp = float(out["aux"]["speed_end"][best])
         var = float(g @ cov @ g)
         sd = float(np.sqrt(max(var, 0.0)))
+        if prof is not None:
+            # the impact speed along the v0 profile, at the ends of v0's interval
+            ends = np.interp(prof_info["ci95"], prof["v0"],
+                             np.where(np.isfinite(prof["speed_end"]), prof["speed_end"], v_imp))
+            sd_prof = float(abs(ends[1] - ends[0])) / (2.0 * Z95)
+            if sd_prof > sd:
+                g = g * (sd_prof / sd) if sd > 0 else g
+                var, sd = sd_prof**2, sd_prof
         values[IMPACT_SPEED] = v_imp
         reported.append(IMPACT_SPEED)
         std = np.concatenate([std, [sd]])
@@ -364,6 +438,13 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     else:
         notes.append("uncertainty marginal over the priors: " + "; ".join(
             pr.describe(short=True) for pr in prob.priors))
+    if prof_info is not None:
+        notes.append(
+            f"v0's 95% interval [{prof_info['ci95'][0]:.2f}, {prof_info['ci95'][1]:.2f}] m/s "
+            f"is from its profile likelihood ({len(prof_info['v0'])} fits, every other "
+            f"unknown refitted at each v0); the local curvature alone gave "
+            f"±{prof_info['laplace_std']:.2f} m/s"
+        )  # fmt: skip
     if prob.impact and prob.impact_prior is None and "v0" in names:
         j = names.index("v0")
         notes.append(
@@ -398,7 +479,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         + (f", AR(1) rho={rho:.3f}" if rho > 0 else ""),
         misfit={k_: v for k_, v in verdict.items() if k_ not in ("warnings", "notes")},
         end=prob.end, impact_at=prob.impact_at, impact_prior=prob.impact_prior,
-        readings_dropped=prob.n_dropped,
+        readings_dropped=prob.n_dropped, profile_v0=prof_info,
         priors=[dict(name=pr.name, mean=pr.mean, sd=pr.sd, kind=pr.kind, source=pr.source)
                 for pr in prob.priors],
         at_bound=at_bound, warnings=warnings, notes=notes, solver_time_s=t_solve,

@@ -141,7 +141,8 @@ def test_v0_interval_coverage_with_data_from_a_finer_step(params):
     for key in keys:
         obs = inverse.synthesize(params, COVERAGE_CASE, s, noise=0.05, key=key, dt=5e-4)
         rec = inverse.reconstruct(obs, params, known=dict(steering_wheel_angle=-1.5), n_starts=2,
-                                  default_priors=False)  # the noise-only interval
+                                  default_priors=False, profile=False)  # the noise-only
+        # Laplace interval (the profile's: tests/test_forensic.py)
         j = rec.unknowns.index("v0")
         lo, hi = rec.ci95[j]
         covered += int(lo <= truth <= hi)

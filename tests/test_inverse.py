@@ -30,7 +30,8 @@ PAD = 256  # every file below is padded to this many rows: one compiled solver
 # These fits check the optimiser, the operator and the uncertainty algebra on marks the model
 # made itself, so the model parameters are taken as exact (no priors). What a fit is worth
 # on marks the model did not make is tested in test_forensic.py.
-EXACT = dict(default_priors=False)
+EXACT = dict(default_priors=False, profile=False)  # the fitted model's own marks: the
+# optimiser's exactness and the Laplace machinery (the profile: tests/test_forensic.py)
 
 
 @pytest.fixture(scope="module")
@@ -291,7 +292,7 @@ def test_cli_reconstruct_end_to_end(tmp_path, clean, capsys):
     clean.to_csv(marks)
     out = tmp_path / "out"
     code = main(["reconstruct", str(marks), "--known", "steering_wheel_angle=-1.5",
-                 "--out", str(out), "--no-cache", "--no-default-priors"])  # fmt: skip
+                 "--out", str(out), "--no-cache", "--no-default-priors", "--no-profile"])  # fmt: skip
     assert code == 0
     captured = capsys.readouterr()
     assert "brake_torque_front" in captured.out and "skid-formula baseline" in captured.out
