@@ -21,25 +21,6 @@ import jax
 import numpy as np
 
 
-def run_case(seed, params, *, impact, fit_rest=False):
-    import inverse
-    from inverse._validation import validation_case
-
-    c = validation_case(seed, params, impact=impact)
-    kw = dict(duration=9.0, pad_to=704)
-    if impact and not fit_rest:
-        rng = np.random.default_rng(1000 + seed)
-        prior = (max(c.impact_speed + 2.0 * rng.standard_normal(), 0.5), 2.0)
-        kw.update(end="impact", impact_at=c.impact_at, impact_speed=prior)
-    rec = inverse.reconstruct(c.obs, params, **kw)
-    j = rec.unknowns.index("v0")
-    v0 = float(c.maneuver.v0)
-    lo, hi = rec.ci95[j]
-    return dict(seed=seed, impact=impact, v0=v0, est=rec.values["v0"], std=float(rec.std[j]),
-                err=rec.values["v0"] / v0 - 1.0, covered=bool(lo <= v0 <= hi),
-                explained=rec.explained, warnings=rec.warnings)  # fmt: skip
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rest", type=int, default=40, help="cases that end at rest (default 40)")
@@ -49,17 +30,20 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)
     import twqd_jax as tj
 
+    from inverse._validation import check_case
+
     params = tj.default_params()
     rows = []
     t0 = time.perf_counter()
     plan = [(args.seed0 + i, False) for i in range(args.rest)]
     plan += [(args.seed0 + 500 + i, True) for i in range(args.impact)]
     for seed, impact in plan:
-        r = run_case(seed, params, impact=impact)
+        r = check_case(seed, params, impact=impact)
         rows.append(r)
         print(f"[{time.perf_counter() - t0:7.1f} s] case {seed}{' impact' if impact else ''}: "
               f"v0 {r['v0']:.2f} m/s, estimate {r['est']:.2f} ± {r['std']:.2f} "
-              f"({100 * r['err']:+.2f}%), {'covered' if r['covered'] else 'NOT covered'}"
+              f"[{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] ({100 * r['err']:+.2f}%), "
+              f"{'covered' if r['covered'] else 'NOT covered'}"
               f"{'' if r['explained'] else ', misfit warned'}", flush=True)  # fmt: skip
     rest = [r for r in rows if not r["impact"]]
     imp = [r for r in rows if r["impact"]]
@@ -75,7 +59,7 @@ def main(argv=None) -> int:
         ok &= within == 1.0
         print(f"impact cases with an impact-speed prior (sd 2 m/s): {within:.0%} within 5% "
               f"(target 100%); coverage {np.mean([r['covered'] for r in imp]):.0%}")  # fmt: skip
-        warned = run_case(args.seed0 + 500, params, impact=True, fit_rest=True)
+        warned = check_case(args.seed0 + 500, params, impact=True, fit_rest=True)
         ok &= not warned["explained"]
         print(f"impact case fitted as a stop: misfit warning {'given' if not warned['explained'] else 'MISSING'}")
     print("all targets met" if ok else "a target is MISSED")

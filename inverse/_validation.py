@@ -138,4 +138,46 @@ def validation_case(seed: int, params=None, *, impact: bool = False) -> Validati
     return ValidationCase(obs, man, true, drawn, impact_at, impact_speed)
 
 
-__all__ = ["ValidationCase", "perturbed_params", "validation_case"]
+IMPACT_PRIOR_SD = 2.0  # m/s: the impact-speed prior of the validation (its mean drawn about the truth)
+
+
+def check_case(seed: int, params=None, *, impact: bool = False, fit_rest: bool = False,
+               **fit) -> dict:
+    """Reconstruct one validation case and score v0 against its truth.
+
+    At an impact the fit is told ``end="impact"`` at the true impact point, with an
+    impact-speed prior of sd :data:`IMPACT_PRIOR_SD` whose mean is drawn about the truth
+    (seed ``1000 + seed``), as a momentum analysis might give it; ``fit_rest`` fits the
+    impact marks as a stop instead (the misfit warning's check).
+
+    Args:
+        seed, params, impact: as :func:`validation_case`.  fit_rest: see above.
+        **fit: further :func:`inverse.reconstruct` arguments (defaults: a 9 s horizon
+            and 704 padded rows, so every case shares one compiled solver).
+
+    Returns:
+        dict: ``seed``, ``impact``, ``v0`` (truth) [m/s], ``est``, ``std``, ``ci95``
+        [m/s], ``err`` (relative error), ``covered`` (the 95% interval holds the truth),
+        ``explained`` (the misfit verdict), ``warnings``.
+    """
+    from ._reconstruct import reconstruct
+
+    params = tj.default_params() if params is None else params
+    c = validation_case(seed, params, impact=impact)
+    kw = dict(duration=9.0, pad_to=704)
+    kw.update(fit)
+    if impact and not fit_rest:
+        rng = np.random.default_rng(1000 + seed)
+        mean = max(c.impact_speed + IMPACT_PRIOR_SD * rng.standard_normal(), 0.5)
+        kw.update(end="impact", impact_at=c.impact_at, impact_speed=(mean, IMPACT_PRIOR_SD))
+    rec = reconstruct(c.obs, params, **kw)
+    j = rec.unknowns.index("v0")
+    v0 = float(c.maneuver.v0)
+    lo, hi = (float(x) for x in rec.ci95[j])
+    return dict(seed=seed, impact=impact, v0=v0, est=rec.values["v0"], std=float(rec.std[j]),
+                ci95=(lo, hi), err=rec.values["v0"] / v0 - 1.0, covered=bool(lo <= v0 <= hi),
+                explained=rec.explained, warnings=rec.warnings)  # fmt: skip
+
+
+__all__ = ["IMPACT_PRIOR_SD", "ValidationCase", "check_case", "perturbed_params",
+           "validation_case"]

@@ -2,8 +2,8 @@
 intervals inside the bounds, marks that end at an impact, AR(1) residuals and the misfit
 warning — on marks the fitted model did not make (the shipped impact example: truth at a
 0.5 ms step, a 0.25 s pedal ramp the fit does not know, 5% noise correlated along the
-marks with 0.9). The coverage over many such cases is measured by
-``python -m benchmarks.forensic``.
+marks with 0.9), and six random validation cases (the coverage guard); the coverage over
+many such cases is measured by ``python -m benchmarks.forensic`` and ``pytest -m slow``.
 """
 
 import math
@@ -18,6 +18,8 @@ import twqd_jax as tj
 from inverse._diagnostics import ar1_estimate, runs_z, significant_rho
 from inverse._loss import simulate_marks, whiten
 from inverse._priors import resolve_priors
+from inverse._profile import CHI2_95, profile_interval, profile_median
+from inverse._validation import check_case
 from twqd_jax.cli import main
 
 IMPACT_MARKS = inverse.EXAMPLE_IMPACT_MARKS
@@ -124,6 +126,64 @@ def test_ar1_estimate_and_whitening():
 
 
 # ---------------------------------------------------------------------------------------
+# the profile likelihood of v0
+# ---------------------------------------------------------------------------------------
+def test_profile_interval_of_a_quadratic_misfit_is_the_normal_interval():
+    """Where the misfit is quadratic, ΔL = ½((v − 20)/0.5)², the profile interval is
+    20 ± 1.96·0.5 m/s (the signed root is linear: the interpolation is exact, to rounding),
+    on a grid that is neither symmetric nor even."""
+    v = np.array([17.9, 18.6, 19.1, 19.45, 20.0, 20.3, 20.9, 21.7, 22.4])
+    lo, hi, closed_lo, closed_hi = profile_interval(v, 0.5 * ((v - 20.0) / 0.5) ** 2, 1.0, 70.0)
+    z = math.sqrt(CHI2_95)
+    assert (lo, hi) == pytest.approx((20.0 - 0.5 * z, 20.0 + 0.5 * z), abs=1e-12)
+    assert closed_lo and closed_hi
+
+
+def test_profile_interval_spans_a_flat_bumpy_valley_and_flags_an_open_side():
+    """A valley flat to within ΔL = 0.3 over 22–25 m/s with a bump above the 95% level
+    inside it is one interval from the first to the last crossing (a bump does not cut
+    it); a side that never rises to the level ends at its last grid point, marked open."""
+    v = np.array([20.0, 21.0, 22.0, 23.0, 23.5, 24.0, 25.0, 26.0, 27.0])
+    dl = np.array([5.0, 1.0, 0.2, 0.0, 2.5, 0.1, 0.3, 1.5, 4.0])
+    lo, hi, closed_lo, closed_hi = profile_interval(v, dl, 1.0, 70.0)
+    assert 20.0 < lo < 21.0 and 26.0 < hi < 27.0 and closed_lo and closed_hi
+    lo, hi, closed_lo, closed_hi = profile_interval(v[:7], dl[:7], 1.0, 70.0)
+    assert hi == 25.0 and not closed_hi and closed_lo
+
+
+GUARD_SEEDS = tuple(range(6))  # the first six validation cases (not chosen: seeds 0–5)
+
+
+def test_coverage_guard_on_marks_the_model_did_not_make():
+    """Six validation cases (docs/model.md §8.15: truth at 0.5 ms, mass, friction and wear
+    law drawn from the priors, CG and stiffnesses off by up to 10%, a random pedal ramp,
+    5% noise correlated 0.9 along the marks): the 95% interval of v0 holds the truth in at
+    least 5 of them (measured: 6) and the median |v0 error| is below 4% (measured 3.1%).
+    With a true coverage of 95%, 4 or fewer of 6 happens 3% of the time; the Laplace
+    interval alone covered 3 of these 6. The targets proper (≥ 90% of 40 cases, median
+    error < 3%) are checked by ``pytest -m slow`` and ``python -m benchmarks.forensic``;
+    the median of six errors of 1–6% scatters by about ±1%, hence 4% here."""
+    rows = [check_case(s) for s in GUARD_SEEDS]
+    missed = [(r["seed"], round(r["err"], 4), r["ci95"]) for r in rows if not r["covered"]]
+    assert len(missed) <= 1, missed
+    assert np.median([abs(r["err"]) for r in rows]) < 0.04, [r["err"] for r in rows]
+    for r in rows:
+        assert r["ci95"][0] < r["est"] < r["ci95"][1]
+
+
+def test_profile_median_of_a_symmetric_and_of_a_one_sided_valley():
+    """The median of exp(−ΔL): at the centre of a symmetric quadratic profile (to the
+    fine grid's resolution); in a valley flat on one side of its lowest point it moves
+    into the flat part, where the posterior mass is (a skewed profile's median is not
+    its mode)."""
+    v = np.linspace(16.0, 24.0, 33)
+    assert profile_median(v, 0.5 * ((v - 20.0) / 1.0) ** 2) == pytest.approx(20.0, abs=1e-3)
+    dl = np.where(v < 20.0, 0.5 * ((v - 20.0) / 0.5) ** 2, 0.5 * ((v - 20.0) / 2.0) ** 2)
+    med = profile_median(v, dl)
+    assert 20.5 < med < 21.5
+
+
+# ---------------------------------------------------------------------------------------
 # the time loop ends at the impact
 # ---------------------------------------------------------------------------------------
 def test_fit_loop_ends_at_the_impact(params):
@@ -172,6 +232,26 @@ def test_impact_case_recovered_with_its_budget(impact_fit, impact_obs):
     assert d["unknowns"]["v0"]["budget"]["measurement noise"] > 0
 
 
+def test_v0_interval_is_its_profile_likelihood_interval(impact_fit):
+    """v0's interval is the profile-likelihood interval (docs/model.md §8.16): the grid
+    reaches the 95% level (2ΔL ≥ 3.84) beyond both ends, ΔL is taken about the grid's
+    lowest point, the estimate is the profile's median, inside the interval, and the std
+    is the half-width over 1.96; the result says so."""
+    rec = impact_fit
+    prof = rec.info["profile_v0"]
+    j = rec.unknowns.index("v0")
+    lo, hi = prof["ci95"]
+    assert tuple(rec.ci95[j]) == (lo, hi)
+    assert rec.std[j] == pytest.approx((hi - lo) / (2 * 1.959963984540054), rel=1e-12)
+    v, dl = np.asarray(prof["v0"]), 2 * np.asarray(prof["delta_loss"])
+    assert np.any((v < lo) & (dl >= CHI2_95)) and np.any((v > hi) & (dl >= CHI2_95))
+    assert np.min(dl) == 0.0
+    assert rec.values["v0"] == pytest.approx(prof["median"], abs=1e-9)
+    assert lo < rec.values["v0"] < hi
+    assert any("profile likelihood" in n for n in rec.notes)
+    assert not any("profile of v0 did not rise" in w for w in rec.warnings)
+
+
 def test_priors_widen_the_interval(impact_fit, impact_obs, params):
     """Taking the model parameters as exact gives a narrower interval than carrying them as
     priors (the point of the priors), and the result says which it did."""
@@ -186,8 +266,10 @@ def test_priors_widen_the_interval(impact_fit, impact_obs, params):
 def test_impact_marks_fitted_as_a_stop_are_flagged(impact_obs, params):
     """Marks that stop at an impact (no reading past their dark end), fitted as a stop:
     the result warns that the model does not explain them and suggests end='impact'. (The
-    verdict does not depend on the priors; without them the fit is one stage, 3× cheaper.)"""
-    rec = inverse.reconstruct(impact_obs, params, n_starts=N_STARTS, default_priors=False)
+    verdict depends on neither the priors nor the profile; without them the fit is one
+    stage, 3× cheaper.)"""
+    rec = inverse.reconstruct(impact_obs, params, n_starts=N_STARTS, default_priors=False,
+                              profile=False)  # fmt: skip
     assert not rec.explained
     assert any("end='impact'" in w for w in rec.warnings), rec.warnings
 

@@ -1,7 +1,8 @@
 """Slow accuracy checks of the reconstruction (run with ``pytest -m slow``).
 
-Accuracy 1 (all the paper's cases and 20 random manoeuvres, noise-free) and 2 (coverage of
-the v0 interval over 40 replicates with 5% multiplicative noise); docs/model.md §8.
+Accuracy 1 (all the paper's cases and 20 random manoeuvres, noise-free), 2 (coverage of
+the v0 interval over 40 replicates with 5% multiplicative noise) and the forensic targets
+on 50 validation cases the fitted model did not make; docs/model.md §8.
 """
 
 import jax
@@ -82,3 +83,23 @@ def test_noise_coverage_of_v0_interval():
         errors.append(abs(rec.values["v0"] - 15.0) / 15.0)
     assert cover >= 34, (cover, errors)
     assert np.mean(errors) < 0.02
+
+
+def test_forensic_validation_targets():
+    """The targets of docs/model.md §8.15 on 40 rest and 10 impact validation cases (marks
+    the fitted model did not make: truth at 0.5 ms, mass, friction and wear law drawn from
+    the priors, CG and stiffness off by up to 10%, a random pedal ramp, 5% noise correlated
+    0.9 along the marks): the 95% interval of v0 covers the truth in ≥ 90% of the rest
+    cases, their median |v0 error| is below 3%, every impact case with an impact-speed
+    prior of sd 2 m/s is within 5%, and an impact case fitted as a stop is warned.
+    ``python -m benchmarks.forensic`` prints the same figures case by case."""
+    from inverse._validation import check_case
+
+    params = tj.default_params()
+    rest = [check_case(s, params) for s in range(40)]
+    cover = np.mean([r["covered"] for r in rest])
+    assert cover >= 0.9, [(r["seed"], r["err"], r["ci95"]) for r in rest if not r["covered"]]
+    assert np.median([abs(r["err"]) for r in rest]) < 0.03
+    impact = [check_case(500 + s, params, impact=True) for s in range(10)]
+    assert all(abs(r["err"]) < 0.05 for r in impact), [(r["seed"], r["err"]) for r in impact]
+    assert not check_case(500, params, impact=True, fit_rest=True)["explained"]
