@@ -64,6 +64,10 @@ def add_parser(subparsers):
                    "manoeuvre field); NAME=none drops a default prior; repeatable")  # fmt: skip
     p.add_argument("--no-default-priors", action="store_true",
                    help="take the model parameters as exact (only --prior priors)")  # fmt: skip
+    p.add_argument("--no-profile", action="store_true",
+                   help="the Laplace (local-curvature) interval of v0 instead of its profile "
+                   "likelihood: faster, too narrow where the misfit is flat along the "
+                   "mark-length valley")  # fmt: skip
     p.add_argument("--end", choices=("rest", "impact"), default="rest",
                    help="where the marks end: the vehicle at rest (default) or an impact")  # fmt: skip
     p.add_argument("--impact-at", metavar="DIST", default=None,
@@ -198,7 +202,7 @@ def run(args) -> int:
     kwargs = dict(unknowns=tuple(args.unknowns), known=known, bounds=bounds,
                   relative=args.relative, n_starts=args.starts, seed=args.seed,
                   priors=_parse_priors(args.prior), default_priors=not args.no_default_priors,
-                  **_impact_args(args))  # fmt: skip
+                  profile=not args.no_profile, **_impact_args(args))  # fmt: skip
     if args.dt is not None:
         kwargs["dt"] = args.dt
     say(f"read {obs.n} readings from {path}; road {args.road}, friction {args.friction}")
