@@ -320,7 +320,9 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         # the estimate is the profile's median with the others fitted there: evaluate the
         # full problem at it (zero iterations: its Jacobian, residuals, diagnostics)
         med = prof["median"]
-        conv_fit = bool(out["converged"][b]) and bool(med["converged"])
+        # (the point reported is the conditional optimum at the median: its convergence
+        # is the one that counts; LM crawling along the flat valley to its cap is not)
+        conv_fit = bool(med["converged"])
         it_fit = int(out["it"][b])
         z_med = z_from_theta(med["theta"], prob.bounds[:, 0], prob.bounds[:, 1])
         out = solve(prob, None, max_iter=0, guide_iter=0, data=prob.with_noise(s2_used, rho_used),

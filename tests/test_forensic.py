@@ -211,10 +211,10 @@ def test_fit_loop_ends_at_the_impact(params):
 # ---------------------------------------------------------------------------------------
 def test_impact_case_recovered_with_its_budget(impact_fit, impact_obs):
     """The shipped impact example with an impact-speed prior of sd 2 m/s (mean 1 m/s off the
-    truth): v0 within 5% (the target; measured +2.0%) and the impact speed within 2 m/s;
+    truth): v0 within 5% (the target) and the impact speed within 2 m/s;
     every nuisance is listed; the budget of each unknown sums to 1; every interval lies
     inside its bounds. (Whether the intervals cover is a property of many cases:
-    benchmarks/forensic.py; on this one the v0 interval [22.03, 22.84] m/s just misses.)"""
+    benchmarks/forensic.py and the coverage guard below.)"""
     rec = impact_fit
     assert rec.values["v0"] == pytest.approx(TRUE_V0, rel=0.05)
     assert rec.values["impact_speed"] == pytest.approx(TRUE_IMPACT_SPEED, abs=2.0)
