@@ -30,8 +30,10 @@ PAD = 256  # every file below is padded to this many rows: one compiled solver
 # These fits check the optimiser, the operator and the uncertainty algebra on marks the model
 # made itself, so the model parameters are taken as exact (no priors). What a fit is worth
 # on marks the model did not make is tested in test_forensic.py.
-EXACT = dict(default_priors=False, profile=False)  # the fitted model's own marks: the
-# optimiser's exactness and the Laplace machinery (the profile: tests/test_forensic.py)
+EXACT = dict(default_priors=False)  # the fitted model's own marks, its parameters exact
+# a fit on them checks the optimiser's exactness and the Laplace machinery (the profile
+# likelihood of v0 is checked on marks the model did not make: tests/test_forensic.py)
+FIT = dict(EXACT, profile=False)
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +48,7 @@ def clean(params):
 
 @pytest.fixture(scope="module")
 def clean_fit(clean, params):
-    return inverse.reconstruct(clean, params, known=KNOWN, pad_to=PAD, **EXACT)
+    return inverse.reconstruct(clean, params, known=KNOWN, pad_to=PAD, **FIT)
 
 
 # ---------------------------------------------------------------------------------------
@@ -80,7 +82,7 @@ def test_relative_mode_recovers_v0(clean, params):
     """Accuracy 3: intensity in an arbitrary unit (×1e9, offset-free); v0 within 1%
     (the acceptance tolerance) and the eliminated scale is recovered."""
     obs = inverse.MarkObservation(clean.wheel, clean.s, clean.deposit * 1e9, None, "relative")
-    rec = inverse.reconstruct(obs, params, known=KNOWN, relative=True, pad_to=PAD, **EXACT)
+    rec = inverse.reconstruct(obs, params, known=KNOWN, relative=True, pad_to=PAD, **FIT)
     assert rec.values["v0"] == pytest.approx(15.0, rel=1e-2)
     assert rec.intensity_scale == pytest.approx(1e9, rel=1e-2)
     assert rec.info["dof"] == obs.n - 3 - 1
@@ -91,13 +93,13 @@ def test_single_rear_mark_flags_torques(params):
     the deceleration and trades off with v0: the result must say so (and the intervals
     must cover the truth rather than be tight and wrong)."""
     obs = inverse.synthesize(params, PAPER_15, {"RL": S}, noise=0.05, key=jax.random.PRNGKey(3))
-    rec = inverse.reconstruct(obs, params, known=KNOWN, pad_to=PAD, **EXACT)
+    rec = inverse.reconstruct(obs, params, known=KNOWN, pad_to=PAD, **FIT)
     poor = rec.identifiability["poorly_determined"]
     assert any("brake_torque" in p for p in poor), poor
     assert any("brake_torque" in w for w in rec.warnings)
     full = inverse.reconstruct(
         inverse.synthesize(params, PAPER_15, S, noise=0.05, key=jax.random.PRNGKey(3)),
-        params, known=KNOWN, pad_to=PAD, **EXACT,
+        params, known=KNOWN, pad_to=PAD, **FIT,
     )  # fmt: skip
     j = rec.unknowns.index("brake_torque_front")
     assert rec.std[j] > 5 * full.std[j]  # much wider than with all four marks
