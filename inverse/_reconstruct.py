@@ -79,13 +79,19 @@ def _budget(J_groups, cov, grad=None) -> dict:
         return {k: np.where(total > 0, v / total, np.nan) for k, v in out.items()}
 
 
-def _v0_sd(prob, out, best, w_noise) -> float:
-    """Gauss–Newton (Laplace) std of v0 [m/s] at start ``best`` of ``out``, the readings'
-    rows reweighted by ``w_noise`` (the first step of the profile)."""
+def _weighted_groups(prob, out, best, w_noise) -> dict:
+    """The Jacobian in physical units at start ``best`` of ``out``, by row group
+    (:meth:`Problem.row_groups`), the readings' rows reweighted by ``w_noise`` (the fit
+    weighted them by 1/√s2_used; √(s2_used/s2) puts them at the final noise estimate)."""
     lo, hi = prob.bounds[:, 0], prob.bounds[:, 1]
     J = out["J"][best] / np.maximum(dtheta_dz(out["z"][best], lo, hi), 1e-300)[None, :]
-    rows = prob.row_groups()
-    J = np.concatenate([J[sl] * (w_noise if g == NOISE else 1.0) for g, sl in rows.items()])
+    return {g: J[sl] * (w_noise if g == NOISE else 1.0) for g, sl in prob.row_groups().items()}
+
+
+def _v0_sd(prob, out, best, w_noise) -> float:
+    """Gauss–Newton (Laplace) std of v0 [m/s] at start ``best`` of ``out`` (the first step
+    of the profile)."""
+    J = np.concatenate(list(_weighted_groups(prob, out, best, w_noise).values()))
     try:
         cov = np.linalg.pinv(J.T @ J)
     except np.linalg.LinAlgError:
@@ -202,9 +208,10 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
             momentum or crush analysis (end="impact" only).
         profile: take the 95% interval of v0 from its profile likelihood
             (:mod:`inverse._profile`: every other unknown refitted at each v0 of a grid,
-            about 10–20 extra fits) instead of the local curvature alone, and refit if
-            the profile finds a lower misfit. ``False``: the Laplace interval (faster;
-            too narrow where the misfit along the mark-length valley is flat).
+            about 10–20 extra fits) instead of the local curvature alone, and v0's
+            estimate as the median of that profile, the other unknowns fitted there.
+            ``False``: the best fit and its Laplace interval (faster; too narrow where
+            the misfit along the mark-length valley is flat).
         progress: optional callable taking one string per stage (the CLI prints them).
 
     Returns:
@@ -353,13 +360,11 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     m = prob.m
     s2, rho, e, dof = _noise(prob, out, best, p)
     dz = np.maximum(dtheta_dz(z, lo, hi), 1e-300)
-    J = out["J"][best] / dz[None, :]
-    r_all = out["r"][best]
-    rows = prob.row_groups()
-    w = {g: np.sqrt(s2_used / s2) if g == NOISE else 1.0 for g in rows}
-    groups = {g: J[sl] * w[g] for g, sl in rows.items()}
+    w_noise = np.sqrt(s2_used / s2)
+    groups = _weighted_groups(prob, out, best, w_noise)
     J_all = np.concatenate(list(groups.values()), axis=0)
-    r_rows = np.concatenate([r_all[sl] * w[g] for g, sl in rows.items()])
+    r_rows = np.concatenate([out["r"][best][sl] * (w_noise if g == NOISE else 1.0)
+                             for g, sl in prob.row_groups().items()])  # fmt: skip
     unc = tj.gauss_newton_uncertainty(J_all, r_rows, names, theta, residual_variance=1.0)
     cov = unc.covariance
     # intervals in the solver's bounded coordinates, so they respect the bounds
