@@ -103,7 +103,12 @@ from ._vehicle import (
 )
 from ._wear import DIFFERENCES, WHEELS, differences, wear_differences, wear_rate
 
-__version__ = "0.1.0"
+try:  # the installed distribution's version; the literal where twqd-jax is not installed
+    from importlib.metadata import version as _dist_version
+
+    __version__ = _dist_version("twqd-jax")
+except Exception:  # PackageNotFoundError: run from a source tree
+    __version__ = "0.1.0"
 
 __all__ = [
     "DEFAULT_DT",
