@@ -2,7 +2,8 @@
 
 A mark file is CSV with a header ``wheel,s,deposit`` and an optional ``sigma`` column:
 
-* ``wheel``: one of FL, FR, RL, RR (a wheel may be missing: its mark was not visible);
+* ``wheel``: one of FL, FR, RL, RR, or the US names LF, RF, LR, RR, in any case (a wheel
+  may be missing: its mark was not visible);
 * ``s``: metres along that wheel's own path from the braking onset, ≥ 0 and strictly
   increasing within a wheel;
 * ``deposit``: rubber laid per metre [kg/m] (or intensity in any linear unit, for
@@ -179,9 +180,7 @@ class MarkObservation:
 
 
 def _wheel_index(name, arg) -> int:
-    if name not in WHEELS:
-        raise ValueError(f"{arg} must name wheels among {', '.join(WHEELS)}; got {name!r}")
-    return WHEELS.index(name)
+    return tj.wheel_index(name, arg)  # FL/FR/RL/RR or the US LF/RF/LR/RR, any case
 
 
 class _Refusal(ValueError):
@@ -245,9 +244,7 @@ def load_marks(path) -> MarkObservation:
         at = f"{where}, line {lineno}"
         if len(fields) != len(header):
             raise ValueError(f"{at}: expected {len(header)} fields, got {len(fields)}")
-        name = fields[col["wheel"]].upper()
-        if name not in WHEELS:
-            raise ValueError(f"{at}: unknown wheel {fields[col['wheel']]!r} (use FL, FR, RL, RR)")
+        name = tj.wheel_name(fields[col["wheel"]], at)
 
         def number(c):
             raw = fields[col[c]]
@@ -367,15 +364,11 @@ def synthesize(params, maneuver, s, *, noise=0.0, key=None, dt=None, wheels=None
     if not (0.0 <= float(noise) < 1.0):
         raise ValueError(f"noise must be a relative standard deviation in [0, 1), got {noise}")
     if isinstance(s, dict):
-        per = {w: np.asarray(v, dtype=float).reshape(-1) for w, v in s.items()}
-        for w in per:
-            _wheel_index(w, "s")
+        per = {tj.wheel_name(w, "s"): np.asarray(v, dtype=float).reshape(-1) for w, v in s.items()}
     else:
         arr = np.asarray(s, dtype=float).reshape(-1)
-        names = WHEELS if wheels is None else tuple(wheels)
+        names = WHEELS if wheels is None else tuple(tj.wheel_name(w, "wheels") for w in wheels)
         per = {w: arr for w in names}
-        for w in per:
-            _wheel_index(w, "wheels")
     for w, v in per.items():
         if v.size == 0 or not np.all(np.isfinite(v)) or np.any(v < 0) or np.any(np.diff(v) <= 0):
             raise ValueError(f"s for wheel {w} must be finite, ≥ 0 m and strictly increasing")

@@ -101,7 +101,16 @@ from ._vehicle import (
     initial_state,
     mechanical_energy,
 )
-from ._wear import DIFFERENCES, WHEELS, differences, wear_differences, wear_rate
+from ._wear import (
+    DIFFERENCES,
+    WHEEL_ALIASES,
+    WHEELS,
+    differences,
+    wear_differences,
+    wear_rate,
+    wheel_index,
+    wheel_name,
+)
 
 try:  # the installed distribution's version; the literal where twqd-jax is not installed
     from importlib.metadata import version as _dist_version
@@ -129,6 +138,7 @@ __all__ = [
     "REFERENCE_MANEUVER",
     "ROADS",
     "WHEELS",
+    "WHEEL_ALIASES",
     "Calibration",
     "FieldInfo",
     "FrictionTable",
@@ -199,5 +209,7 @@ __all__ = [
     "table_friction",
     "wear_differences",
     "wear_rate",
+    "wheel_index",
+    "wheel_name",
     "with_leaves",
 ]

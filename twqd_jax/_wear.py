@@ -11,8 +11,32 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 WHEELS = ("FL", "FR", "RL", "RR")
+WHEEL_ALIASES = {"LF": "FL", "RF": "FR", "LR": "RL"}
+"""Other spellings of the wheel names: the usual US ones (left front, right front, left
+rear; right rear is RR in both). :func:`wheel_name` accepts them, in any case."""
 DIFFERENCES = ("front_axle", "rear_axle", "right_side", "left_side")
 FLOOR_WIDTH = 1.0  # W, width of the C¹ floor of P at 0
+
+
+def wheel_name(name, arg: str = "wheel") -> str:
+    """The canonical name (one of :data:`WHEELS`) of a wheel written ``FL``/``FR``/``RL``/``RR``
+    or ``LF``/``RF``/``LR``/``RR`` (:data:`WHEEL_ALIASES`), in any case.
+
+    Raises:
+        ValueError: naming ``arg`` and the accepted names, for anything else.
+    """
+    key = str(name).strip().upper()
+    key = WHEEL_ALIASES.get(key, key)
+    if key not in WHEELS:
+        raise ValueError(
+            f"{arg}: unknown wheel {name!r}; use FL, FR, RL, RR (or LF, RF, LR, RR)"
+        )
+    return key
+
+
+def wheel_index(name, arg: str = "wheel") -> int:
+    """Index 0…3 in :data:`WHEELS` of a wheel name or alias (:func:`wheel_name`)."""
+    return WHEELS.index(wheel_name(name, arg))
 
 
 def positive_part(p, width=FLOOR_WIDTH):
