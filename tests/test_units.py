@@ -17,6 +17,7 @@ EXPECTED = {
     "dimensionless": {"": 1, "1": 1, "-": 1, "%": 0.01},
     "length": {
         "m": 1, "mm": 1e-3, "cm": 1e-2, "km": 1e3, "um": 1e-6, "in": 0.0254, "ft": 0.3048,
+        "mi": 1609.344,
     },
     "area": {
         "m^2": 1, "cm^2": 1e-4, "mm^2": 1e-6, "in^2": 0.00064516, "ft^2": 0.09290304,
@@ -32,9 +33,11 @@ EXPECTED = {
     "time": {"s": 1, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "min": 60, "h": 3600},
     "speed": {
         "m/s": 1, "km/h": 1 / 3.6, "kph": 1 / 3.6, "kmh": 1 / 3.6, "mph": 0.44704,
-        "ft/s": 0.3048, "mm/s": 1e-3, "um/s": 1e-6,
+        "mi/h": 0.44704, "ft/s": 0.3048, "mm/s": 1e-3, "um/s": 1e-6,
     },
-    "acceleration": {"m/s^2": 1, "ft/s^2": 0.3048},
+    "acceleration": {"m/s^2": 1, "ft/s^2": 0.3048, "g": 9.80665},
+    "drag_factor": {"": 1, "1": 1, "g": 1, "%": 0.01},
+    "grade": {"": 1, "1": 1, "%": 0.01},
     "angle": {"rad": 1, "deg": PI / 180, "°": PI / 180, "mrad": 1e-3},
     "angular_speed": {"rad/s": 1, "deg/s": PI / 180, "°/s": PI / 180, "rpm": PI / 30, "1/s": 1},
     "per_angle": {"1/rad": 1, "/rad": 1, "rad^-1": 1, "1/deg": 180 / PI, "/deg": 180 / PI},
@@ -153,12 +156,22 @@ def test_case_fallback_is_only_used_when_unambiguous():
     assert units._lookup("pressure", "mpa") == units._lookup("pressure", "MPa")
 
 
+# spellings deliberately shared between dimensions (the dimension decides): the plain
+# ratios, and "g", the gram of a mass and standard gravity of an acceleration / drag factor
+SHARED = {
+    "": {"dimensionless", "drag_factor", "grade"},
+    "1": {"dimensionless", "drag_factor", "grade"},
+    "%": {"dimensionless", "drag_factor", "grade"},
+    "g": {"mass", "acceleration", "drag_factor"},
+}
+
+
 def test_spellings_are_unambiguous_across_dimensions():
     seen = {}
     for dim, table in units._EXACT.items():
         for key in table:
             seen.setdefault(key.lower(), set()).add(dim)
-    assert {k: v for k, v in seen.items() if len(v) > 1} == {}
+    assert {k: v for k, v in seen.items() if len(v) > 1} == SHARED
 
 
 @pytest.mark.parametrize(
@@ -196,3 +209,76 @@ def test_format_quantity_round_trips(dim):
         assert parse_quantity(text, dim) == float(x)
         if SI_UNIT[dim]:
             assert text.endswith(" " + SI_UNIT[dim])
+
+
+@pytest.mark.parametrize(
+    "text,dim,si,unit,back",
+    [
+        ("45 mi/h", "speed", 20.1168, "mph", "45 mph"),
+        ("45 mph", "speed", 20.1168, "mi/h", "45 mi/h"),
+        ("30 mph", "speed", 13.4112, "km/h", "48.28032 km/h"),
+        ("100 ft", "length", 30.48, "ft", "100 ft"),
+        ("12 in", "length", 0.3048, "ft", "1 ft"),
+        ("0.25 mi", "length", 402.336, "ft", "1320 ft"),
+        ("0.7 g", "acceleration", 6.864655, "g", "0.7 g"),
+        ("22 ft/s^2", "acceleration", 6.7056, "ft/s^2", "22 ft/s^2"),
+        ("0.72 g", "drag_factor", 0.72, "%", "72 %"),
+        ("72 %", "drag_factor", 0.72, "g", "0.72 g"),
+        ("5 %", "grade", 0.05, "%", "5 %"),
+    ],
+)  # fmt: skip
+def test_us_and_ratio_units_round_trip(text, dim, si, unit, back):
+    """Text → SI (exact, from the definitions) → text in a chosen unit → the same SI."""
+    x = parse_quantity(text, dim)
+    assert x == si
+    assert format_quantity(x, dim, unit) == back
+    assert parse_quantity(back, dim) == x
+
+
+def test_a_deceleration_in_g_is_refused_where_a_speed_is_expected():
+    with pytest.raises(ValueError, match="'g' is a mass / acceleration / drag factor unit, "
+                       "expected a speed"):  # fmt: skip
+        parse_quantity("0.7 g", "speed", name="--v0")
+    with pytest.raises(ValueError, match="expected a grade"):
+        parse_quantity("3 deg", "grade", name="grade")
+
+
+@pytest.mark.parametrize("dim", ["speed", "length", "acceleration", "mass", "torque"])
+def test_format_in_a_unit_round_trips(dim):
+    unit = units.display_unit(dim, "us")
+    assert unit != SI_UNIT[dim]
+    rng = np.random.default_rng(1)
+    for x in [0.0, -1.5, 1e-9, 123456.789, *rng.normal(size=5) * 10.0 ** rng.integers(-6, 6, 5)]:
+        text = format_quantity(float(x), dim, unit)
+        assert text.endswith(" " + unit)
+        assert parse_quantity(text, dim) == float(x)
+    assert format_quantity(20.1168, "speed", "mph", digits=3) == "45 mph"
+    assert units.convert(np.array([20.1168, 0.0]), "speed", "mph").tolist() == [45.0, 0.0]
+
+
+def test_display_units():
+    assert units.display_unit("speed", "us") == "mph"
+    assert units.display_unit("length", "us") == "ft"
+    assert units.display_unit("speed", "si") == "m/s"
+    assert units.display_unit("time", "us") == "s"  # not listed: SI
+    with pytest.raises(ValueError, match="units must be one of si, us"):
+        units.display_unit("speed", "imperial")
+
+
+@pytest.mark.parametrize(
+    "name,want",
+    [("FL", "FL"), ("LF", "FL"), ("RF", "FR"), ("fr", "FR"), ("LR", "RL"), ("RL", "RL"),
+     ("RR", "RR"), (" rr ", "RR")],
+)  # fmt: skip
+def test_wheel_names_and_us_aliases(name, want):
+    import twqd_jax as tj
+
+    assert tj.wheel_name(name) == want
+    assert tj.wheel_index(name) == tj.WHEELS.index(want)
+
+
+def test_unknown_wheel_is_refused_naming_the_argument():
+    import twqd_jax as tj
+
+    with pytest.raises(ValueError, match="--wheels: unknown wheel 'XF'; use FL, FR, RL, RR"):
+        tj.wheel_name("XF", "--wheels")

@@ -15,6 +15,23 @@ Conversion is exact where the factor is rational: the decimal text and the facto
 multiplied as fractions and rounded once, so ``"72 km/h"`` gives exactly ``20.0`` and
 ``"310 mm"`` exactly ``0.31``. Factors involving π (degrees, rpm) are rational multiples
 of ``math.pi``. The table is small on purpose; each entry is tested (tests/test_units.py).
+
+US customary units sit beside SI: ``mph``/``mi/h`` and ``ft/s`` for speeds, ``ft``, ``in``
+and ``mi`` for lengths, ``lb``, ``lbf``, ``lbf ft``, ``psi``. Three ratio-like quantities of
+accident reconstruction have their own dimension or unit:
+
+* a *deceleration* (or any acceleration) may be written in multiples of standard gravity,
+  ``"0.7 g"`` = 0.7 × 9.80665 m/s² (dimension ``acceleration``; the ``g`` of a mass is the
+  gram, of an acceleration standard gravity: the dimension decides);
+* a *drag factor* f (dimension ``drag_factor``) is a deceleration divided by standard
+  gravity, a plain ratio: ``"0.72"``, ``"0.72 g"`` and ``"72 %"`` are the same value;
+* a *grade* (dimension ``grade``) is a road slope as rise over run, a plain ratio:
+  ``"5 %"`` is 0.05 (an angle of atan(0.05) = 2.86°; degrees are not accepted there,
+  since the conversion is not a factor).
+
+:func:`format_quantity` writes a value in SI or in a unit of the caller's choice, and
+:data:`DISPLAY_UNITS` names the units of each display system (``si``, ``us``) that the
+command line's ``--units`` option uses; files stay SI.
 """
 
 from __future__ import annotations
@@ -33,6 +50,10 @@ _FOOT = Fraction("0.3048")
 _POUND = Fraction("0.45359237")
 _LBF = Fraction("4.4482216152605")  # pound-force = lb · standard gravity 9.80665 m/s²
 _SLUG = _LBF / _FOOT  # lbf s²/ft, the mass unit of US vehicle-dynamics data (NHTSA, SAE)
+_MILE = 5280 * _FOOT
+_G0 = Fraction("9.80665")  # m/s², standard gravity (CGPM 1901), exact by definition
+STANDARD_GRAVITY = float(_G0)
+"""Standard gravity [m/s²], the unit ``g`` of an acceleration and of a drag factor."""
 
 
 def _f(x) -> Fraction:
@@ -45,7 +66,7 @@ _TABLE = {
     "dimensionless": {"": 1, "1": 1, "-": 1, "%": Fraction(1, 100)},
     "length": {
         "m": 1, "mm": Fraction(1, 1000), "cm": Fraction(1, 100), "km": 1000,
-        "um": Fraction(1, 10**6), "in": _INCH, "ft": _FOOT,
+        "um": Fraction(1, 10**6), "in": _INCH, "ft": _FOOT, "mi": _MILE,
     },
     "area": {
         "m^2": 1, "cm^2": Fraction(1, 10**4), "mm^2": Fraction(1, 10**6), "in^2": _INCH**2,
@@ -64,10 +85,13 @@ _TABLE = {
     },
     "speed": {
         "m/s": 1, "km/h": Fraction(1000, 3600), "kph": Fraction(1000, 3600),
-        "kmh": Fraction(1000, 3600), "mph": Fraction("0.44704"), "ft/s": _FOOT,
+        "kmh": Fraction(1000, 3600), "mph": _MILE / 3600, "mi/h": _MILE / 3600, "ft/s": _FOOT,
         "mm/s": Fraction(1, 1000), "um/s": Fraction(1, 10**6),
     },
-    "acceleration": {"m/s^2": 1, "ft/s^2": _FOOT},
+    "acceleration": {"m/s^2": 1, "ft/s^2": _FOOT, "g": _G0},
+    # deceleration / standard gravity, and rise / run: plain ratios with their own dimension
+    "drag_factor": {"": 1, "1": 1, "g": 1, "%": Fraction(1, 100)},
+    "grade": {"": 1, "1": 1, "%": Fraction(1, 100)},
     "angle": {"rad": 1, "deg": _DEG, "°": _DEG, "mrad": Fraction(1, 1000)},
     "angular_speed": {
         "rad/s": 1, "deg/s": _DEG, "°/s": _DEG, "rpm": 2 * _PI / 60, "1/s": 1,
@@ -233,12 +257,97 @@ def _example(dimension: str) -> str:
     return f"1.5 {units[0]}" if units else "1.5"
 
 
-def format_quantity(value: float, dimension: str) -> str:
-    """``value`` (SI) as text that :func:`parse_quantity` reads back exactly.
+def unit_factor(dimension: str, unit: str) -> float:
+    """The SI value of one ``unit`` of ``dimension`` (``unit_factor("speed", "mph")`` is
+    0.44704 m/s); ``ValueError`` naming the accepted units for an unknown one."""
+    if dimension not in _TABLE:
+        raise ValueError(f"unknown dimension {dimension!r}; one of {', '.join(DIMENSIONS)}")
+    factor = _lookup(dimension, unit)
+    if factor is None:
+        raise ValueError(f"unit {unit!r} is not a {_DIM_WORDS[dimension]} unit; "
+                         f"{_describe_units(dimension)}")  # fmt: skip
+    return float(factor)
 
-    The number is Python's shortest round-trip ``repr``; the SI unit follows it, except
-    for dimensionless values, which stay bare numbers (a float is returned then).
+
+def convert(value, dimension: str, unit: str) -> float:
+    """``value`` in SI expressed in ``unit`` (``convert(20.1168, "speed", "mph")`` is
+    45.0): the exact quotient, rounded once. NumPy arrays are converted element-wise (in
+    floating point then)."""
+    factor = _lookup(dimension, unit) if dimension in _TABLE else None
+    if factor is None:
+        unit_factor(dimension, unit)  # raises, naming the accepted units
+    def one(x):
+        x = float(x)
+        return float(Fraction(x) / factor) if math.isfinite(x) else x
+
+    if isinstance(value, numbers.Real):
+        return one(value)
+    import numpy as np
+
+    a = np.asarray(value, dtype=float)
+    return np.array([one(x) for x in a.reshape(-1)], dtype=float).reshape(a.shape)
+
+
+def _decimal_text(q: Fraction, digits: int) -> str:
+    """The exact rational ``q`` rounded to ``digits`` significant digits, positional for
+    magnitudes 1e-5 … 1e16 (``"100"``, not ``"1e+02"``), else in exponent form."""
+    import decimal
+
+    with decimal.localcontext() as ctx:
+        ctx.prec = digits
+        d = (decimal.Decimal(q.numerator) / decimal.Decimal(q.denominator)).normalize()
+    if d.is_zero():
+        return "0"
+    return format(d, "f") if -5 <= d.adjusted() < 16 else format(d, "e")
+
+
+def format_quantity(value: float, dimension: str, unit: str | None = None,
+                    digits: int | None = None):
+    """``value`` (SI) as text, in SI or in ``unit``.
+
+    Without ``digits`` the text reads back exactly (:func:`parse_quantity` returns
+    ``value`` again): the number is the shortest that does, Python's ``repr`` in SI. With
+    ``digits`` it has that many significant digits (for display). The unit follows the
+    number, except for dimensionless SI values, which stay bare numbers (a float is
+    returned then).
+
+    Example:
+        >>> format_quantity(parse_quantity("45 mi/h", "speed"), "speed", "mph")
+        '45 mph'
     """
     x = float(value)
-    unit = SI_UNIT[dimension]
-    return x if not unit else f"{x!r} {unit}"
+    if unit is None or unit == SI_UNIT[dimension]:
+        unit = SI_UNIT[dimension]
+        if digits is None or not math.isfinite(x):
+            return x if not unit else f"{x!r} {unit}"
+        q = Fraction(x)
+    else:
+        unit_factor(dimension, unit)  # an unknown unit raises, naming the accepted ones
+        if not math.isfinite(x):
+            return f"{x!r} {unit}"
+        q = Fraction(x) / _lookup(dimension, unit)
+    if digits is not None:
+        number = _decimal_text(q, digits)
+    else:  # the fewest digits of the exact value in ``unit`` that read back as ``x``
+        for d in range(1, 40):
+            number = _decimal_text(q, d)
+            if parse_quantity(f"{number} {unit}" if unit else number, dimension) == x:
+                break
+    return f"{number} {unit}" if unit else number
+
+
+DISPLAY_UNITS: dict[str, dict[str, str]] = {
+    "si": {},
+    "us": {"speed": "mph", "length": "ft", "acceleration": "ft/s^2", "mass": "lb",
+           "force": "lbf", "torque": "lbf ft", "pressure": "psi"},
+}  # fmt: skip
+"""Display system → {dimension: unit} for the command line's ``--units``; a dimension not
+listed (and every dimension of ``si``) is shown in SI. ``us``: mph and ft (a US
+reconstructionist's units), with lb, lbf, lbf ft and psi."""
+
+
+def display_unit(dimension: str, system: str = "si") -> str:
+    """The unit in which ``system`` (a key of :data:`DISPLAY_UNITS`) shows ``dimension``."""
+    if system not in DISPLAY_UNITS:
+        raise ValueError(f"units must be one of {', '.join(DISPLAY_UNITS)}, got {system!r}")
+    return DISPLAY_UNITS[system].get(dimension, SI_UNIT[dimension])
