@@ -22,6 +22,13 @@ from ._wear import DIFFERENCES, WHEELS, differences
 SPIN_YAW = math.radians(45.0)  # rad: turning further than this counts as a spin
 SPIN_SIDESLIP = math.radians(10.0)  # rad: body sideslip past this counts as a spin
 SIDESLIP_MIN_SPEED = 1.0  # m/s: sideslip is only measured above this speed
+CRAWL_SPEED = 2.0
+"""CG speed [m/s] below which a run is in its last crawl before the stop; the per-wheel
+peak slip ratio and slip angle of :func:`summarize` leave the crawl out. There the slips'
+denominators approach their 0.1 m/s floor and the relaxation lengths lag the stopping
+wheel: a locked wheel's slip ratio, −1 while the car slides, reads −1.65 at 0.05 m/s and
+still −1.14 at 1.0 m/s, and is −1.00 again above 2 m/s. (Body sideslip has its own,
+lower floor, :data:`SIDESLIP_MIN_SPEED`, part of the spin criterion.)"""
 
 
 def sideslip_series(u, v):
@@ -205,10 +212,13 @@ def summarize(trajectory) -> dict:
 
     Returns:
         dict with ``wheels`` (per wheel: ``peak_load_N``, ``peak_slip_ratio`` (largest
-        |slip ratio|), ``peak_slip_angle_rad``, ``total_wear_mg``, ``mark_length_m``,
-        ``path_length_m``), ``differences`` (per difference: ``final_mg``,
-        ``max_abs_mg``), and ``stop_time_s``, ``stopping_distance_m``,
-        ``max_sideslip_rad``, ``peak_yaw_rate_rad_s``, ``spun``, ``stopped``.
+        |slip ratio| [-]), ``peak_slip_angle_rad`` (largest |slip angle|), both above
+        :data:`CRAWL_SPEED`, ``total_wear_mg``, ``mark_length_m``, ``path_length_m``),
+        ``differences`` (per difference: ``final_mg``, ``max_abs_mg``), and
+        ``stop_time_s``, ``stopping_distance_m``, ``max_sideslip_rad`` (above
+        :data:`SIDESLIP_MIN_SPEED`), ``peak_yaw_rate_rad_s``, ``spun``, ``stopped``, and
+        ``slip_min_speed_m_s`` (:data:`CRAWL_SPEED`, the speed the slip maxima start at).
+        A run that never exceeds the crawl speed reports 0 for the slip maxima.
     """
     flat = {k: np.asarray(v) for k, v in flat_summary(summary_from_trajectory(trajectory), xp=np).items()}
 
@@ -216,12 +226,17 @@ def summarize(trajectory) -> dict:
         return float(flat[name] * KG_TO_MG)
 
     marks = mark_length(trajectory)
+    moving = crawl_excluded(trajectory)
+
+    def peak(series, i):
+        return float(np.max(np.where(moving, np.abs(np.asarray(series)[:, i]), 0.0)))
+
     wheels = {}
     for i, w in enumerate(WHEELS):
         wheels[w] = dict(
             peak_load_N=float(np.max(np.asarray(trajectory.fz)[:, i])),
-            peak_slip_ratio=float(np.max(np.abs(np.asarray(trajectory.slip_ratio)[:, i]))),
-            peak_slip_angle_rad=float(np.max(np.abs(np.asarray(trajectory.slip_angle)[:, i]))),
+            peak_slip_ratio=peak(trajectory.slip_ratio, i),
+            peak_slip_angle_rad=peak(trajectory.slip_angle, i),
             total_wear_mg=mg(f"total_wear_{w}"),
             mark_length_m=float(marks[i]),
             path_length_m=float(np.asarray(trajectory.path_length)[-1, i]),
@@ -236,4 +251,12 @@ def summarize(trajectory) -> dict:
         peak_yaw_rate_rad_s=float(flat["peak_yaw_rate"]),
         spun=bool(trajectory.spun),
         stopped=bool(trajectory.stopped),
+        slip_min_speed_m_s=CRAWL_SPEED,
     )
+
+
+def crawl_excluded(trajectory) -> np.ndarray:
+    """(T,) bool: the samples of a run whose CG speed √(u² + v²) exceeds
+    :data:`CRAWL_SPEED` (2 m/s), over which :func:`summarize` takes slip maxima."""
+    u, v = np.asarray(trajectory.u), np.asarray(trajectory.v)
+    return u * u + v * v > CRAWL_SPEED**2

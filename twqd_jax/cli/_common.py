@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import MANEUVER_TABLE, MODELS, ROADS, default_params, load_case, parse_quantity
-from .._units import UNITS
+from .._units import DISPLAY_UNITS, UNITS, SI_UNIT, convert, display_unit
 
 EXIT_OK = 0
 """Exit status: success."""
@@ -261,3 +261,28 @@ def reference_text() -> str:
     return ", ".join(
         f"{info.option} {info.reference:g} {info.unit}" for info in MANEUVER_TABLE.values()
     )
+
+
+def add_units_arg(parser) -> None:
+    """Add ``--units {si,us}`` (how results are shown; files stay SI) to ``parser``."""
+    parser.add_argument(
+        "--units", choices=tuple(DISPLAY_UNITS), default="si",
+        help="units of the results shown: si (m/s, m), or us (mph, ft, lbf, lbf ft; SI "
+        "beside them); files stay SI",
+    )  # fmt: skip
+
+
+def show(value, dimension: str, units: str = "si", fmt: str = ".2f") -> str:
+    """``value`` (SI) as text for a report: ``"20.00 m/s"`` in ``si``; in ``us`` the
+    :data:`~twqd_jax._units.DISPLAY_UNITS` unit with SI beside it, ``"44.74 mph (20.00 m/s)"``."""
+    si = SI_UNIT[dimension]
+    text = f"{float(value):{fmt}} {si}".rstrip()
+    unit = display_unit(dimension, units)
+    if unit == si:
+        return text
+    return f"{convert(float(value), dimension, unit):{fmt}} {unit} ({text})"
+
+
+def in_units(value, dimension: str, units: str = "si") -> float:
+    """``value`` (SI) in the unit ``units`` shows ``dimension`` in (:func:`show`)."""
+    return convert(value, dimension, display_unit(dimension, units))
