@@ -18,8 +18,10 @@ inputs as priors), :mod:`~inverse._problem` (unknowns, bounds, data arrays, resi
 :mod:`~inverse._diagnostics` (does the model explain the marks?), :mod:`~inverse._solver`
 (multi-start Levenberg–Marquardt on :func:`twqd_jax.lm_step`, start design),
 :mod:`~inverse._profile` (the profile likelihood of v0), :mod:`~inverse._result` (the
-:class:`Reconstruction` and its JSON), :mod:`~inverse._report` (table, plot),
-:mod:`~inverse._reconstruct` (:func:`reconstruct`). Only :mod:`twqd_jax`'s public names
+:class:`Reconstruction` and its JSON), :mod:`~inverse._report` (table, plot, the report's
+record and files; :mod:`~inverse._html` renders ``report.html``),
+:mod:`~inverse._reconstruct` (:func:`reconstruct`), :mod:`~inverse._case` (case files:
+:func:`load_case`, :func:`reconstruct_case`). Only :mod:`twqd_jax`'s public names
 are used.
 """
 
@@ -36,10 +38,12 @@ from ._baseline import (
 )
 from ._observations import DEFAULT_DT, WHEELS, MarkObservation, load_marks, synthesize
 from ._priors import DEFAULT_PRIORS, P_REF, Prior
+from ._case import Case, CaseError, check_out_dir, check_readable, load_case, reconstruct_case
 from ._profile import CHI2_95
 from ._problem import DEFAULT_BOUNDS, DEFAULT_UNKNOWNS, ENDS, UNITS, UNKNOWN_NAMES, Problem
 from ._reconstruct import reconstruct
-from ._report import format_budget, format_table, plot_fit
+from ._report import ASSUMPTIONS, SCHEMA_VERSION, format_budget, format_table, plot_fit, \
+    report_record, write_report
 from ._result import Reconstruction
 
 EXAMPLE_MARKS = str(_files(__name__) / "data" / "example_marks.csv")
@@ -48,7 +52,17 @@ EXAMPLE_IMPACT_MARKS = str(_files(__name__) / "data" / "example_impact_marks.csv
 """Path of the shipped example whose marks end at an impact (``--end impact``)."""
 
 __all__ = [
+    "ASSUMPTIONS",
     "CHI2_95",
+    "Case",
+    "CaseError",
+    "SCHEMA_VERSION",
+    "check_out_dir",
+    "check_readable",
+    "load_case",
+    "reconstruct_case",
+    "report_record",
+    "write_report",
     "DEFAULT_BOUNDS",
     "DEFAULT_DT",
     "DEFAULT_PRIORS",

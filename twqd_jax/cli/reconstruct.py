@@ -1,17 +1,25 @@
-"""``twqd reconstruct``: speed and braking from a mark file, with uncertainty.
+"""``twqd reconstruct``: speed and braking from a mark file or a case file, with
+uncertainty.
 
-A thin layer over :func:`inverse.reconstruct`: progress on stderr, the result table on
-stdout, ``reconstruction.json`` and ``fit.png`` in ``--out``. Without a MARKS file it runs
-on the example shipped with the package.
+A thin layer over :func:`inverse.reconstruct` and :func:`inverse.reconstruct_case`:
+progress on stderr, the result table on stdout, ``reconstruction.json``, ``report.html``
+and ``fit.png`` in the output folder. Without a MARKS file it runs on the example shipped
+with the package. The input files and the output folder are checked before any
+computation; Python warnings raised during the run are printed as one line each.
+
+Exit status: :data:`EXIT_OK` (0), :data:`EXIT_FAILED` (1: no start converged or the
+computation failed; the report is still written when it could be), :data:`EXIT_USAGE`
+(2: bad usage or input, nothing computed).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 import time
-from pathlib import Path
+import warnings
 
 import inverse
 
@@ -29,8 +37,21 @@ slip stiffness, pedal ramp; see docs/model.md 8.12), e.g.
 Marks that end at an impact:
   --end impact --impact-at 31.5 --impact-speed "40 km/h" --impact-speed-sd "5 km/h"
 Example (the shipped file):  twqd reconstruct --out ./twqd-reconstruct
-Exit status: 0 done, 1 no start converged, 2 bad input.
+A case file holds the whole case (marks, vehicle, road, known values, priors, where the
+marks end, output folder; `twqd case init DIR` writes a commented template):
+  twqd reconstruct examples/rest_case.toml
+Beside a case file only --out, --starts, --seed, --no-profile, --no-plot, --no-cache and
+--quiet may be given (they override the file); any other option is refused: put it in the
+case file. Every run writes reconstruction.json and report.html (docs/report-schema.md).
+Exit status: 0 success; 1 the computation failed or no start converged (the report says
+so); 2 bad usage or input (nothing computed, nothing written).
 """
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+CASE_OPTIONS = ("out", "starts", "seed", "no_profile", "no_plot", "no_cache", "quiet")
+"""The options that may stand beside a case file (they override its values)."""
+DEFAULT_OUT = "twqd-reconstruct"
+DEFAULT_STARTS, DEFAULT_SEED = 8, 0
 
 
 def _dimension(name: str) -> str:
@@ -48,8 +69,9 @@ def add_parser(subparsers):
         "Gauss-Newton uncertainty, identifiability warnings and the skid-to-stop baseline.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )  # fmt: skip
-    p.add_argument("marks", nargs="?", default=None, metavar="MARKS.csv",
-                   help="mark file (default: the example shipped with the package)")  # fmt: skip
+    p.add_argument("marks", nargs="?", default=None, metavar="MARKS.csv|CASE.toml",
+                   help="mark file, or a case file ending in .toml (default: the example "
+                   "mark file shipped with the package)")  # fmt: skip
     p.add_argument("--relative", action="store_true",
                    help="deposit is intensity in an arbitrary linear unit (scale eliminated)")  # fmt: skip
     p.add_argument("--unknowns", nargs="+", default=list(inverse.DEFAULT_UNKNOWNS),
@@ -78,18 +100,23 @@ def add_parser(subparsers):
                    "e.g. '40 km/h'; needs --impact-speed-sd")  # fmt: skip
     p.add_argument("--impact-speed-sd", metavar="SPEED", default=None,
                    help="standard deviation of --impact-speed, e.g. '5 km/h'")  # fmt: skip
-    p.add_argument("--starts", type=int, default=8, help="number of starts (default 8)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the start design (default 0)")
+    p.add_argument("--starts", type=int, default=None,
+                   help=f"number of starts (default {DEFAULT_STARTS}, or the case file's)")
+    p.add_argument("--seed", type=int, default=None,
+                   help=f"seed of the start design (default {DEFAULT_SEED}, or the case file's)")
     p.add_argument("--dt", type=float, default=None,
                    help=f"RK4 step [s] (default {inverse.DEFAULT_DT:g})")  # fmt: skip
     add_model_args(p)
-    p.add_argument("--out", metavar="DIR", default="twqd-reconstruct",
-                   help="output folder for reconstruction.json and fit.png (default ./%(default)s)")  # fmt: skip
-    p.add_argument("--no-plot", action="store_true", help="skip fit.png")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="output folder for reconstruction.json, report.html and fit.png "
+                   f"(default ./{DEFAULT_OUT}, or the case file's out)")  # fmt: skip
+    p.add_argument("--no-plot", action="store_true",
+                   help="skip fit.png (and the figure in report.html)")
     p.add_argument("--no-cache", action="store_true",
                    help="do not use the on-disk compilation cache (~/.cache/twqd-jax)")  # fmt: skip
-    p.add_argument("--quiet", action="store_true", help="no progress messages")
-    p.set_defaults(func=run)
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress messages (warnings and errors are still printed)")
+    p.set_defaults(func=run, reconstruct_parser=p)
     return p
 
 
@@ -175,53 +202,161 @@ def _enable_cache():
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
+def _given(args) -> list:
+    """The ``(dest, option)`` of every option given a value other than its default."""
+    parser = args.reconstruct_parser
+    out = []
+    for action in parser._actions:
+        if not action.option_strings or action.dest == "help":
+            continue
+        if getattr(args, action.dest, None) != action.default:
+            out.append((action.dest, action.option_strings[-1]))
+    return out
+
+
+def command_line(args) -> str:
+    """The ``twqd reconstruct ...`` command that reproduces ``args`` (only the options
+    given a value other than their default, in the parser's order)."""
+    parser = args.reconstruct_parser
+    words = ["twqd", "reconstruct"]
+    if args.marks is not None:
+        words.append(args.marks)
+    for action in parser._actions:
+        if not action.option_strings or action.dest == "help":
+            continue
+        value = getattr(args, action.dest, None)
+        if value == action.default:
+            continue
+        opt = action.option_strings[-1]
+        if isinstance(action, argparse._StoreTrueAction):
+            words.append(opt)
+        elif isinstance(action, argparse._AppendAction):
+            for item in value:
+                words.append(f"{opt}={item}")
+        elif isinstance(value, list):
+            words += [opt, *map(str, value)]
+        else:
+            words.append(f"{opt}={value}")
+    return shlex.join(words)
+
+
+def _warn(message) -> None:
+    """One line on stderr: ``twqd reconstruct: warning: ...``."""
+    print(f"twqd reconstruct: warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+
+def _is_case(path) -> bool:
+    return path is not None and path.lower().endswith(".toml")
+
+
+def _prepare_marks(args, say):
+    """(mark path, observation, params, reconstruct kwargs, inputs, settings) of the
+    mark-file route, every input checked."""
+    path = args.marks or inverse.EXAMPLE_MARKS
+    if args.marks is None:
+        say(f"no mark file given: using the shipped example {path}")
+    inverse.check_readable(path, "mark file")
+    obs = inverse.load_marks(path)
+    params = params_from_args(args)
+    known = _parse_known(args.known)
+    bounds = _parse_bounds(args.bound)
+    priors = _parse_priors(args.prior)
+    kwargs = dict(unknowns=tuple(args.unknowns), known=known, bounds=bounds,
+                  relative=args.relative, n_starts=args.starts or DEFAULT_STARTS,
+                  seed=DEFAULT_SEED if args.seed is None else args.seed,
+                  priors=priors, default_priors=not args.no_default_priors,
+                  profile=not args.no_profile, **_impact_args(args))  # fmt: skip
+    if args.dt is not None:
+        kwargs["dt"] = args.dt
+    inputs = [("marks", path)] + ([("parameters", args.params)] if args.params else [])
+    settings = dict(title="", marks=path, road=args.road, friction=args.friction, mu=args.mu,
+                    parameter_file=args.params, **{k: v for k, v in kwargs.items()})  # fmt: skip
+    settings["unknowns"] = list(settings["unknowns"])
+    drag = priors.get("drag_factor")
+    say(f"read {obs.n} readings from {path}; road {args.road}, friction {args.friction}")
+    return obs, params, kwargs, inputs, settings, drag
+
+
+def _prepare_case(args, say):
+    """The same for the case-file route: the file checked, the allowed overrides applied."""
+    mixed = [opt for dest, opt in _given(args) if dest not in CASE_OPTIONS]
+    if mixed:
+        raise ValueError(f"{', '.join(mixed)} cannot be given beside a case file "
+                         f"({args.marks}): put {'it' if len(mixed) == 1 else 'them'} in the "
+                         "case file; beside it only --out, --starts, --seed, --no-profile, "
+                         "--no-plot, --no-cache and --quiet")  # fmt: skip
+    case = inverse.load_case(args.marks, check_out=args.out is None)
+    kwargs = case.reconstruct_kwargs()
+    if args.starts is not None:
+        kwargs["n_starts"] = args.starts
+    if args.seed is not None:
+        kwargs["seed"] = args.seed
+    if args.no_profile:
+        kwargs["profile"] = False
+    settings = case.settings()
+    settings.update(starts=kwargs["n_starts"], seed=kwargs["seed"], profile=kwargs["profile"])
+    say(f"case {case.path}: {case.title or '(no title)'}; {case.observation.n} readings from "
+        f"{case.marks_path}; road {case.base}, friction {case.friction}")
+    return case, kwargs, settings
+
+
 def run(args) -> int:
-    """Run ``twqd reconstruct``; returns the exit status (0 ok, 1 when no start
-    converged; bad input raises ``ValueError``, which ``twqd`` reports with status 2).
-    Progress and warnings go to stderr, the table to stdout."""
+    """Run ``twqd reconstruct``; returns the exit status: :data:`EXIT_OK`, or
+    :data:`EXIT_FAILED` when no start converged or the computation failed. Bad input
+    raises ``ValueError`` before anything is computed, which ``twqd`` reports on stderr
+    with status 2 (:data:`EXIT_USAGE`). Progress and warnings go to stderr, the table to
+    stdout."""
     t0 = time.perf_counter()
-    import jax
-
-    jax.config.update("jax_enable_x64", True)  # the fit needs float64 (see inverse.reconstruct)
-    if not args.no_cache:
-        _enable_cache()
-
     quiet = args.quiet
 
     def say(msg):
         if not quiet:
             print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
-    path = args.marks or inverse.EXAMPLE_MARKS
-    if args.marks is None:
-        say(f"no mark file given: using the shipped example {path}")
-    obs = inverse.load_marks(path)
-    params = params_from_args(args)
-    known = _parse_known(args.known)
-    bounds = _parse_bounds(args.bound)
-    kwargs = dict(unknowns=tuple(args.unknowns), known=known, bounds=bounds,
-                  relative=args.relative, n_starts=args.starts, seed=args.seed,
-                  priors=_parse_priors(args.prior), default_priors=not args.no_default_priors,
-                  profile=not args.no_profile, **_impact_args(args))  # fmt: skip
-    if args.dt is not None:
-        kwargs["dt"] = args.dt
-    say(f"read {obs.n} readings from {path}; road {args.road}, friction {args.friction}")
-    rec = inverse.reconstruct(obs, params, progress=say, **kwargs)
-    table = inverse.format_table(rec)
-    print("\n".join(ln for ln in table.splitlines() if not ln.startswith("WARNING: ")))
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # the fit needs float64 (see inverse.reconstruct)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        # every input and the output folder before any computation
+        if _is_case(args.marks):
+            case, kwargs, settings = _prepare_case(args, say)
+            obs, params = case.observation, case.params
+            inputs, drag = case.inputs(), case.drag_factor
+            out = inverse.check_out_dir(args.out if args.out is not None else case.out)
+        else:
+            if args.starts is not None and not 1 <= args.starts <= 64:
+                raise ValueError(f"--starts must be in 1..64, got {args.starts}")
+            obs, params, kwargs, inputs, settings, drag = _prepare_marks(args, say)
+            out = inverse.check_out_dir(args.out if args.out is not None else DEFAULT_OUT)
+        if not args.no_cache:
+            _enable_cache()
+        try:
+            rec = inverse.reconstruct(obs, params, progress=say, **kwargs)
+        except ValueError:
+            raise
+        except Exception as exc:  # a failed computation, not bad input
+            for w in caught:
+                _warn(w.message)
+            print(f"twqd reconstruct: error: the computation failed: {type(exc).__name__}: "
+                  f"{' '.join(str(exc).split())}", file=sys.stderr)  # fmt: skip
+            return EXIT_FAILED
+        table = inverse.format_table(rec)
+        print("\n".join(ln for ln in table.splitlines() if not ln.startswith("WARNING: ")))
+        if not args.no_plot:
+            say("plotting")
+        inverse.write_report(rec, out, plot=not args.no_plot, inputs=inputs,
+                             command=command_line(args), case=settings, params=params,
+                             drag_factor=drag,
+                             python_warnings=[str(w.message) for w in caught])  # fmt: skip
     for w in rec.warnings:
-        print(f"twqd reconstruct: warning: {w}", file=sys.stderr)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    rec.to_json(out / "reconstruction.json")
-    written = [out / "reconstruction.json"]
-    if not args.no_plot:
-        say("plotting")
-        inverse.plot_fit(rec, out / "fit.png")
-        written.append(out / "fit.png")
-    say("wrote " + ", ".join(str(w) for w in written))
+        _warn(w)
+    for w in dict.fromkeys(str(w.message) for w in caught):
+        _warn(w)
+    written = ["reconstruction.json", "report.html"] + ([] if args.no_plot else ["fit.png"])
+    say(f"wrote {', '.join(written)} in {out}")
     if not any(st["converged"] for st in rec.starts):
         print("twqd reconstruct: error: no start converged; the result is not an estimate",
               file=sys.stderr)  # fmt: skip
-        return 1
-    return 0
+        return EXIT_FAILED
+    return EXIT_OK
