@@ -347,3 +347,87 @@ def test_sharded_equals_single_device(case):
                 equal_nan=True,
                 err_msg=f,
             )
+
+
+# ---------------------------------------------------------------------------------------
+# research formats: pandas, xarray, Parquet (the optional extra twqd-jax[research])
+# ---------------------------------------------------------------------------------------
+def _grid_only(res):
+    """The fixture's result without its per-scenario friction column: a 2 × 2 grid."""
+    import dataclasses
+
+    return dataclasses.replace(res, inputs={k: v for k, v in res.inputs.items()
+                                            if k != "road.mu_scale"})  # fmt: skip
+
+
+def test_to_xarray_of_a_grid_has_the_grid_dimensions(case):
+    pytest.importorskip("xarray")
+    params, man, res = case
+    g = _grid_only(res)
+    assert list(g.grid_axes()) == ["v0", "steering_wheel_angle"]
+    ds = g.to_xarray()
+    assert dict(ds.sizes) == {"v0": 2, "steering_wheel_angle": 2}
+    assert ds["v0"].values.tolist() == [8.0, 11.0]
+    assert ds["steering_wheel_angle"].values.tolist() == [-1.0, -2.0]
+    # the grid's first axis varies slowest: scenario 1 is (v0 = 8, steer = -2)
+    dist = np.asarray(res.summary.stopping_distance)
+    assert ds["stopping_distance_m"].sel(v0=8.0, steering_wheel_angle=-2.0).item() == dist[1]
+    assert ds["stopping_distance_m"].attrs["units"] == "m"
+    assert ds["total_wear_FL_mg"].attrs["units"] == "mg"
+    assert ds["brake_torque_front"].ndim == 0  # not varied: a scalar coordinate
+    assert ds.attrs["twqd_version"] == tj.__version__
+
+
+def test_to_xarray_of_other_designs_has_a_scenario_dimension(case):
+    pytest.importorskip("xarray")
+    _, _, res = case  # the friction column breaks the grid: one row per scenario
+    assert res.grid_axes() == {}
+    ds = res.to_xarray()
+    assert dict(ds.sizes) == {"scenario": 4}
+    assert np.isnan(ds["road.mu_scale"].values[2]) and not bool(ds["finite"].values[2])
+
+
+def test_to_pandas_matches_the_csv_table(case):
+    pytest.importorskip("pandas")
+    _, _, res = case
+    df = res.to_pandas()
+    table = res.table()
+    assert list(df.columns) == list(table)
+    np.testing.assert_array_equal(df["stop_time_s"].to_numpy(), table["stop_time_s"])
+    assert df["finite"].dtype == bool and df.attrs["n_scenarios"] == 4
+
+
+def test_parquet_round_trip_keeps_numbers_and_metadata(case, tmp_path):
+    pytest.importorskip("pyarrow")
+    params, _, res = case
+    g = _grid_only(res)
+    path = g.to_parquet(tmp_path / "r.parquet", params=params)
+    df = tj.read_sweep_parquet(path)
+    table = g.table()
+    for k, v in table.items():  # bit for bit, NaN scenario included
+        np.testing.assert_array_equal(df[k].to_numpy().astype(float), np.asarray(v, float))
+    meta = df.attrs
+    assert meta["twqd_version"] == tj.__version__
+    assert meta["dt_s"] == DT and meta["duration_s"] == DURATION
+    assert meta["design"] == {"kind": "grid",
+                              "axes": {"v0": [8.0, 11.0], "steering_wheel_angle": [-1.0, -2.0]}}
+    assert meta["design_id"] == res.design_id
+    assert meta["units"]["stopping_distance_m"] == "m" and meta["units"]["v0"] == "m/s"
+    mass = meta["params"]["vehicle"]["m"]["value"]  # the parameter file's "1500.0 kg"
+    assert tj.parse_quantity(mass, "mass") == float(params.vehicle.m)
+
+
+def test_research_formats_name_the_extra_when_missing(case, monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_pandas(name, *a, **k):
+        if name.split(".")[0] == "pandas":
+            raise ImportError("no pandas")
+        return real_import(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", no_pandas)
+    monkeypatch.delitem(sys.modules, "pandas", raising=False)
+    with pytest.raises(ImportError, match=r"twqd-jax\[research\]"):
+        case[2].to_pandas()

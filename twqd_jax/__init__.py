@@ -89,7 +89,7 @@ from ._summary import (
     summary_from_trajectory,
 )
 from ._sweep import sweep
-from ._sweep_result import SweepResult
+from ._sweep_result import SweepResult, read_sweep_parquet
 from ._tire import fiala_forces, friction_power
 from ._uncertainty import Uncertainty, gauss_newton_uncertainty, student_t_quantile
 from ._units import KG_TO_MG, format_quantity, parse_quantity
@@ -191,6 +191,7 @@ __all__ = [
     "parse_quantity",
     "persson_components",
     "random_design",
+    "read_sweep_parquet",
     "rk4",
     "rk4_step",
     "run_steps",

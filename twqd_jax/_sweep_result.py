@@ -1,5 +1,13 @@
 """The result of a sweep (:class:`SweepResult`): inputs, summaries, tables and CSV, and
-its part files (:meth:`SweepResult.save` / :meth:`SweepResult.load`, docs/model.md §9.6)."""
+its part files (:meth:`SweepResult.save` / :meth:`SweepResult.load`, docs/model.md §9.6).
+
+For research: :meth:`SweepResult.to_pandas` (a DataFrame, one row per scenario),
+:meth:`SweepResult.to_xarray` (a Dataset whose dimensions are the axes of a grid design,
+or ``scenario`` for any other design) and :meth:`SweepResult.to_parquet`, read back by
+:func:`read_sweep_parquet`; each carries the metadata of :meth:`SweepResult.metadata`
+(twqd-jax version, step, horizon, design, parameters). pandas, xarray and pyarrow are the
+optional extra ``twqd-jax[research]``, imported only by these methods.
+"""
 
 from __future__ import annotations
 
@@ -16,7 +24,23 @@ from ._pytree import field_names
 from ._summary import FLAG_FIELDS, OUTPUT_UNITS, SUMMARY_FIELDS, ScenarioSummary, flat_summary
 from ._units import KG_TO_MG
 
-__all__ = ["SweepResult", "ScenarioSummary"]
+__all__ = ["SweepResult", "ScenarioSummary", "read_sweep_parquet"]
+
+PARQUET_METADATA_KEY = b"twqd"
+"""Key of the JSON metadata (:meth:`SweepResult.metadata`) in a Parquet file's schema."""
+
+
+def _require(module: str):
+    """Import an optional research library, or a clear error naming the extra."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ImportError(
+            f"{module} is needed for this output; install the optional extra: "
+            f"pip install 'twqd-jax[research]' (pandas, xarray, pyarrow)"
+        ) from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +113,141 @@ class SweepResult:
             fh.write(",".join(names) + "\n")
             for i in range(len(self)):
                 fh.write(",".join(_fmt(cols[k][i]) for k in names) + "\n")
+
+    # -----------------------------------------------------------------------------------
+    # research formats
+    # -----------------------------------------------------------------------------------
+    def metadata(self, *, params=None, design=None) -> dict:
+        """What a file of this result records beside the numbers (JSON-serialisable):
+        ``twqd_version``, ``dt_s``, ``duration_s``, ``n_scenarios``, ``design_id``,
+        ``seconds``, ``n_devices``, ``units`` (column → SI unit; wear in mg), ``design``
+        (the caller's description, e.g. ``{"kind": "grid", "axes": [...]}``; default: the
+        axes :meth:`grid_axes` finds) and ``params`` (the parameter file of ``params``,
+        :func:`~twqd_jax._paramfile.dumps_params` JSON, when given)."""
+        from . import __version__
+
+        axes = self.grid_axes()
+        if design is None:
+            design = (
+                {"kind": "grid", "axes": {k: v.tolist() for k, v in axes.items()}}
+                if axes
+                else {"kind": "scenarios", "varied": self.varied()}
+            )
+        meta = dict(
+            twqd_version=__version__, dt_s=self.dt, duration_s=self.duration,
+            n_scenarios=len(self), design_id=self.design_id, seconds=self.seconds,
+            n_devices=self.n_devices, units=self.column_units(), design=design,
+        )  # fmt: skip
+        if params is not None:
+            from ._paramfile import dumps_params
+
+            meta["params"] = json.loads(dumps_params(params, "json"))
+        return meta
+
+    def column_units(self) -> dict:
+        """Column of :meth:`table` (``mg=True``) → its unit (``""`` for flags)."""
+        from ._maneuver import MANEUVER_TABLE
+        from ._paramfile import PARAM_INFO
+        from ._units import SI_UNIT
+
+        units = {}
+        for k in self.inputs:
+            if k in MANEUVER_TABLE:
+                units[k] = MANEUVER_TABLE[k].unit
+            elif "." in k and k.split(".")[0] in PARAM_INFO:
+                g, leaf = k.split(".", 1)
+                info = PARAM_INFO[g].get(leaf)
+                units[k] = SI_UNIT[info.dimension] if info is not None else ""
+            else:
+                units[k] = ""
+        for k in self.outputs():
+            units[_column_name(k, True)] = "mg" if OUTPUT_UNITS[k] == "kg" else OUTPUT_UNITS[k]
+        units.update({f: "" for f in FLAG_FIELDS if getattr(self.summary, f) is not None})
+        return units
+
+    def varied(self) -> list:
+        """Names of the inputs that take more than one value, in input order."""
+        return [k for k, v in self.inputs.items() if np.unique(np.asarray(v)).size > 1]
+
+    def grid_axes(self) -> dict:
+        """The axes of a Cartesian grid design, slowest first (as :func:`~twqd_jax.grid`
+        orders them), name → values; ``{}`` when the rows are not a complete grid in that
+        order (a random design, a part, a filtered result)."""
+        names = self.varied()
+        if not names:
+            return {}
+        cols = {k: np.asarray(self.inputs[k]) for k in names}
+        changes = {k: int(np.sum(v[1:] != v[:-1])) for k, v in cols.items()}
+        names.sort(key=lambda k: changes[k])  # the slowest axis changes least often
+        values = {k: cols[k][np.sort(np.unique(cols[k], return_index=True)[1])] for k in names}
+        if int(np.prod([v.size for v in values.values()])) != len(self):
+            return {}
+        mesh = np.meshgrid(*values.values(), indexing="ij")
+        if all(np.array_equal(m.reshape(-1), cols[k]) for k, m in zip(names, mesh)):
+            return values
+        return {}
+
+    def to_pandas(self, *, params=None, design=None):
+        """:meth:`table` (SI, wear in mg) as a ``pandas.DataFrame``, one row per scenario;
+        ``df.attrs`` holds :meth:`metadata`. Needs the ``research`` extra."""
+        pd = _require("pandas")
+        df = pd.DataFrame({k: np.asarray(v) for k, v in self.table(mg=True).items()})
+        for f in FLAG_FIELDS:
+            if f in df:
+                df[f] = df[f].astype(bool)
+        df.attrs.update(self.metadata(params=params, design=design))
+        return df
+
+    def to_xarray(self, *, params=None, design=None):
+        """The result as an ``xarray.Dataset``: each output and flag a data variable (SI,
+        wear in mg, ``units`` attribute). A grid design (:meth:`grid_axes`) has one
+        dimension per axis, with the axis values as coordinates; any other design one
+        dimension ``scenario`` with the inputs as coordinates along it. Inputs that do not
+        vary are scalar coordinates. ``ds.attrs`` holds :meth:`metadata` (nested values
+        as JSON text, since netCDF attributes are flat). Needs the ``research`` extra."""
+        xr = _require("xarray")
+        table = self.table(mg=True)
+        units = self.column_units()
+        axes = self.grid_axes()
+        varied = set(self.varied())
+        if axes:
+            dims, shape = tuple(axes), tuple(v.size for v in axes.values())
+            coords = {k: (k, v, {"units": units[k]}) for k, v in axes.items()}
+        else:
+            dims, shape = ("scenario",), (len(self),)
+            coords = {"scenario": np.arange(len(self))}
+            coords.update({k: ("scenario", np.asarray(table[k]), {"units": units[k]})
+                           for k in self.inputs if k in varied})  # fmt: skip
+        for k in self.inputs:
+            if k not in varied:
+                coords[k] = ((), np.asarray(table[k])[0], {"units": units[k]})
+        data = {}
+        for k, v in table.items():
+            if k in self.inputs:
+                continue
+            v = np.asarray(v).reshape(shape)
+            if k in FLAG_FIELDS:
+                v = v.astype(bool)
+            data[k] = (dims, v, {"units": units[k]})
+        meta = self.metadata(params=params, design=design)
+        attrs = {k: (json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in meta.items()}
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def to_parquet(self, path, *, params=None, design=None) -> str:
+        """Write :meth:`to_pandas` as a Parquet file (pyarrow), :meth:`metadata` as JSON
+        under the schema key ``twqd``; :func:`read_sweep_parquet` reads both back. Returns
+        the path. Needs the ``research`` extra."""
+        _require("pandas")
+        pa = _require("pyarrow")
+        pq = _require("pyarrow.parquet")
+        df = self.to_pandas(params=params, design=design)
+        meta = dict(df.attrs)
+        df.attrs.clear()  # kept under our own key, not pandas' copy of it
+        table = pa.Table.from_pandas(df, preserve_index=False)
+        schema_meta = dict(table.schema.metadata or {})
+        schema_meta[PARQUET_METADATA_KEY] = json.dumps(meta).encode("utf-8")
+        pq.write_table(table.replace_schema_metadata(schema_meta), os.fspath(path))
+        return os.fspath(path)
 
     def describe(self) -> dict:
         """Min / mean / max of each flat output over the finite scenarios (non-finite
@@ -335,3 +494,18 @@ def _fmt(x) -> str:
     if isinstance(x, (np.integer, int, np.bool_, bool)):
         return str(int(x))
     return repr(float(x))
+
+
+def read_sweep_parquet(path):
+    """Read a file of :meth:`SweepResult.to_parquet`: a ``pandas.DataFrame`` (one row
+    per scenario, SI, wear in mg) whose ``attrs`` are the file's metadata
+    (:meth:`SweepResult.metadata`). Needs the ``research`` extra."""
+    _require("pandas")
+    pq = _require("pyarrow.parquet")
+    table = pq.read_table(os.fspath(path))
+    raw = (table.schema.metadata or {}).get(PARQUET_METADATA_KEY)
+    df = table.to_pandas()
+    df.attrs.clear()
+    if raw is not None:
+        df.attrs.update(json.loads(raw.decode("utf-8")))
+    return df

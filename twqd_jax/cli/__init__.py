@@ -60,7 +60,10 @@ def main(argv=None) -> int:
     """Entry point of ``twqd``; returns the exit status: 0 ok, 1 the computation failed or
     did not converge, 2 bad usage or input (argparse's own errors exit 2 as well)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0) and usage errors (2), as a status
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return EXIT_USAGE

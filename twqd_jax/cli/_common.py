@@ -198,6 +198,7 @@ def case_from_args(args):
     if args.mu is not None:
         options["mu"] = args.mu
     if getattr(args, "params", None):
+        check_input_file(args.params, "--params")
         return load_case(args.params, **options)
     return default_params(**options), None
 

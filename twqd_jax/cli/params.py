@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from .._paramfile import FORMATS, dumps_params
-from ._common import add_model_args, case_from_args
+from ._common import add_model_args, case_from_args, check_input_file, check_output_file
 
 
 def add_parser(subparsers) -> None:
@@ -46,10 +46,14 @@ def run(args) -> int:
         if fmt is not None and fmt != suffix:
             raise ValueError(f"--format {fmt} does not match --output {args.output!r}")
         fmt = suffix
+        check_output_file(args.output, "--output")
+    if args.params:
+        check_input_file(args.params, "--params")
     fmt = fmt or "toml"
     params, maneuver = case_from_args(args)
     text = dumps_params(params, fmt, maneuver=maneuver)
     if args.output:
+        Path(args.output).parent.mkdir(parents=True, exist_ok=True)
         Path(args.output).write_text(text, encoding="utf-8")
     else:
         sys.stdout.write(text)
