@@ -70,7 +70,7 @@ class CaseError(ValueError):
 
     def __init__(self, path, problems):
         self.path = str(path)
-        self.problems = list(problems)
+        self.problems = sorted(problems, key=lambda p: (p[1] is None, p[1] or 0))
         super().__init__("\n".join(_where(path, ln) + msg for _, ln, msg in self.problems))
 
 
@@ -566,8 +566,9 @@ def load_case(path, *, check_out: bool = True) -> Case:
         check_out: create the output folder and check that it is writable.
 
     Returns:
-        :class:`Case`, SI values, its mark file read (:func:`inverse.load_marks`). JAX
-        is switched to float64 (``jax_enable_x64``), as :func:`inverse.reconstruct` needs.
+        :class:`Case`, SI values, its mark file read (:func:`inverse.load_marks`). Switch
+        JAX to float64 first (``jax.config.update("jax_enable_x64", True)``), as for
+        :func:`inverse.reconstruct`: the parameters are built in JAX's default float.
 
     Raises:
         CaseError: (a ``ValueError``) listing every problem as ``FILE, line N: KEY ...``
@@ -575,9 +576,6 @@ def load_case(path, *, check_out: bool = True) -> Case:
             an unknown key, a wrong type, unit or value range, a missing or bad mark or
             vehicle file, an output folder that cannot be written.
     """
-    import jax
-
-    jax.config.update("jax_enable_x64", True)  # the parameters and the fit are float64
     path = Path(path)
     try:
         data = path.read_bytes()
