@@ -105,14 +105,15 @@ class SweepResult:
                 cols[f] = np.asarray(x).astype(int)
         return cols
 
-    def to_csv(self, path, *, mg: bool = True) -> None:
-        """Write :meth:`table` as CSV (one row per scenario, header with units)."""
+    def to_csv(self, path, *, mg: bool = True, digits: int | None = None) -> None:
+        """Write :meth:`table` as CSV (one row per scenario, header with units); numbers
+        with ``digits`` significant digits (default: every digit, Python's ``repr``)."""
         cols = self.table(mg=mg)
         names = list(cols)
         with open(path, "w", encoding="utf-8") as fh:
             fh.write(",".join(names) + "\n")
             for i in range(len(self)):
-                fh.write(",".join(_fmt(cols[k][i]) for k in names) + "\n")
+                fh.write(",".join(_fmt(cols[k][i], digits) for k in names) + "\n")
 
     # -----------------------------------------------------------------------------------
     # research formats
@@ -490,9 +491,11 @@ def _column_name(k, mg):
     return f"{k}_{unit.replace('/', '_per_')}"
 
 
-def _fmt(x) -> str:
+def _fmt(x, digits=None) -> str:
     if isinstance(x, (np.integer, int, np.bool_, bool)):
         return str(int(x))
+    if digits is not None and math.isfinite(float(x)):
+        return repr(float(f"{float(x):.{digits}g}"))
     return repr(float(x))
 
 

@@ -10,6 +10,12 @@ once per process (on one or several hosts, ``I`` = 0 … N−1, the coordinator 
 of process 0); each runs its share of the design on its local devices and writes
 ``DIR/parts/part-I-of-N.npz``; process 0 waits for every part, merges them in input order
 and writes the CSV and plots.
+
+``--out DIR`` writes ``DIR/sweep.csv`` and the plots; ``--out FILE.parquet`` writes one
+Parquet file instead (:meth:`~twqd_jax.SweepResult.to_parquet`, the ``research`` extra),
+with the design, the parameters and the twqd-jax version in its metadata. ``--out`` is
+checked before the sweep starts. Files are SI (wear in mg), numbers rounded to the
+precision of the computation; ``--units us`` shows the closing summary in mph and ft.
 """
 
 from __future__ import annotations
@@ -32,7 +38,19 @@ from .. import (
     sweep,
     with_leaves,
 )
-from ._common import add_model_args, dest, params_from_args, parse_number, parse_value
+from .._sweep_result import _require
+from ._common import (
+    add_model_args,
+    add_units_arg,
+    check_output_dir,
+    check_output_file,
+    dest,
+    output_digits,
+    params_from_args,
+    parse_number,
+    parse_value,
+    show,
+)
 
 PARAM_AXES = ("road.mu_scale", "road.h_rms")
 """Parameter leaves a sweep may vary besides the manoeuvre: ``--mu-scale``, ``--h-rms``."""
@@ -89,7 +107,11 @@ def add_parser(subparsers):
     p.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"RK4 step [s] (default {DEFAULT_DT:g})")
     p.add_argument("--duration", type=float, default=None, help="horizon [s] (default: all stop)")
     p.add_argument("--batch-size", type=int, default=None, help="scenarios in flight (slots of the work queue, ≥ 1)")
-    p.add_argument("--out", metavar="DIR", required=True, help="folder for sweep.csv and PNGs")
+    p.add_argument(
+        "--out", metavar="DIR|FILE.parquet", required=True,
+        help="folder for sweep.csv and PNGs, or a .parquet file (checked before the sweep)",
+    )  # fmt: skip
+    add_units_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     g = p.add_argument_group("several processes (jax.distributed)")
     g.add_argument(
@@ -170,9 +192,28 @@ def check_distributed(args):
     return args.coordinator, args.num_processes, args.process_id
 
 
+def is_parquet(out) -> bool:
+    """Whether ``--out`` names a Parquet file rather than a folder."""
+    return str(out).lower().endswith((".parquet", ".pq"))
+
+
+def check_out(out) -> None:
+    """``--out`` usable, before anything is computed: a writable folder, or a Parquet file
+    in a writable folder with pyarrow installed; ``ValueError`` naming ``--out``."""
+    if is_parquet(out):
+        check_output_file(out, "--out")
+        try:
+            _require("pandas"), _require("pyarrow")
+        except ImportError as exc:
+            raise ValueError(f"--out {out}: {exc}") from None
+    else:
+        check_output_dir(out, "--out")
+
+
 def run(args) -> int:
     from .._plots import save_sweep_plots  # matplotlib only once the options parsed
 
+    check_out(args.out)
     dist = check_distributed(args)
     if dist is not None:  # before anything starts JAX's backend
         import jax
@@ -206,6 +247,15 @@ def run(args) -> int:
         design = grid(base=base, params=params, **axes)
     else:
         raise ValueError("give at least one axis with several values, e.g. --v0 15:35:21")
+    base_params = params  # scalar leaves: the parameter file kept in the metadata
+    about = dict(
+        kind="random" if args.random is not None else "grid",
+        axes={k: np.asarray(v).tolist() for k, v in axes.items()},
+        fixed=fixed, road=args.road, friction=args.friction,
+    )  # fmt: skip
+    if args.random is not None:
+        about.update(ranges=ranges, n=args.random, method=args.method, seed=args.seed)
+        del about["axes"]
     params, man = design
     n = int(np.size(man.v0))
     if not args.quiet:
@@ -219,8 +269,9 @@ def run(args) -> int:
         progress=not args.quiet,
         distributed=dist is not None,
     )
+    parquet = is_parquet(args.out)
     if res.is_part:
-        parts = os.path.join(args.out, "parts")
+        parts = args.out + ".parts" if parquet else os.path.join(args.out, "parts")
         if res.process_index != 0:
             print(res.save(parts))
             return 0
@@ -228,17 +279,25 @@ def run(args) -> int:
             print(f"twqd sweep: waiting for {res.process_count - 1} other part(s) in {parts}",
                   file=sys.stderr, flush=True)  # fmt: skip
         res = gather_sweep(res, parts, timeout=args.gather_timeout)
-    os.makedirs(args.out, exist_ok=True)
-    csv_path = os.path.join(args.out, "sweep.csv")
-    res.to_csv(csv_path)
-    print(csv_path)
-    varied = list(axes) if args.random is None else list(ranges)
-    for path in save_sweep_plots(res, varied, args.out, is_grid=args.random is None):
-        print(path)
+    if parquet:
+        out_dir = os.path.dirname(os.path.abspath(args.out))
+        os.makedirs(out_dir, exist_ok=True)
+        print(res.to_parquet(args.out, params=base_params, design=about))
+    else:
+        os.makedirs(args.out, exist_ok=True)
+        csv_path = os.path.join(args.out, "sweep.csv")
+        res.to_csv(csv_path, digits=output_digits())
+        print(csv_path)
+        varied = list(axes) if args.random is None else list(ranges)
+        for path in save_sweep_plots(res, varied, args.out, is_grid=args.random is None):
+            print(path)
     d = res.describe()
+    dist_m = d["stopping_distance"]
     print(
         f"twqd sweep: {n} scenarios in {res.seconds:.1f} s ({n / res.seconds:.1f} per s); "
-        f"{d['n_spun']} spun, {d['n_nonfinite']} non-finite",
+        f"{d['n_spun']} spun, {d['n_nonfinite']} non-finite; stopping distance "
+        f"{show(dist_m['min'], 'length', args.units, '.1f')} to "
+        f"{show(dist_m['max'], 'length', args.units, '.1f')}",
         file=sys.stderr,
     )
     return 0
