@@ -127,3 +127,32 @@ def test_input_units_come_from_the_tables():
     assert units("road.h_rms") == tj.PARAM_INFO["road"]["h_rms"].unit == "m"
     assert units("rubber.wear_b") == "" and units("road.nothing") == ""
     assert units("stopping_distance") == OUTPUT_UNITS["stopping_distance"]
+
+
+def _total_wear_and_distance(params, man):
+    s = tj.summarize(tj.simulate(params, man, dt=DT, duration=DURATION))
+    wear = sum(s["wheels"][w]["total_wear_mg"] for w in tj.WHEELS) / KG_TO_MG
+    return np.array([wear, s["stopping_distance_m"]])
+
+
+def test_tornado_is_made_of_real_runs(point):
+    """Each bar is y(x·(1 ± 10%)) / y(x) − 1 of real runs: it equals the same ratio of two
+    direct simulate() calls, and for wear_b it is far from the linearised ±ε·10%."""
+    params, man = point
+    tab = tj.tornado_table(params, man, wrt=("v0", "rubber.wear_b"), dt=DT, duration=DURATION,
+                           linearised=True)  # fmt: skip
+    assert tab.outputs == ("total_wear_all", "stopping_distance")
+    base = _total_wear_and_distance(params, man)
+    faster = _total_wear_and_distance(params, man.replace(v0=11.0))
+    b = float(params.rubber.wear_b)
+    softer = _total_wear_and_distance(tj.with_leaves(params, {"rubber.wear_b": 0.9 * b}), man)
+    np.testing.assert_allclose(tab.y, base, rtol=1e-6)
+    np.testing.assert_allclose(tab.change_plus[:, 0], faster / base - 1.0, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(tab.change_minus[:, 1], softer / base - 1.0, rtol=1e-5, atol=1e-7)
+    assert tab.change("stopping_distance", "v0", +1) > 0.15  # ≈ (1.1)² − 1
+    wear_b = [tab.change("total_wear_all", "rubber.wear_b", s) for s in (-1, +1)]
+    lin = tab.linearised[0, 1]
+    assert wear_b[1] > 0 > wear_b[0]
+    assert abs(wear_b[1]) > 1.2 * abs(lin) > 1.2 * abs(wear_b[0])  # the response is convex
+    with pytest.raises(ValueError, match="step must be a relative change in"):
+        tj.tornado_table(params, man, wrt=("v0",), step=1.5)

@@ -62,7 +62,7 @@ from ._params import (
     default_params,
     static_loads,
 )
-from ._sensitivity import SensitivityTable, sensitivity
+from ._sensitivity import SensitivityTable, TornadoTable, sensitivity, tornado_table
 from ._simulate import (
     DEFAULT_DT,
     Trajectory,
@@ -147,6 +147,7 @@ __all__ = [
     "RoadParams",
     "RubberParams",
     "SensitivityTable",
+    "TornadoTable",
     "SweepResult",
     "Target",
     "TireParams",
@@ -208,6 +209,7 @@ __all__ = [
     "summary_from_trajectory",
     "sweep",
     "table_friction",
+    "tornado_table",
     "wear_differences",
     "wear_rate",
     "wheel_index",

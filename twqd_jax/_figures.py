@@ -4,8 +4,9 @@
 * Fig. 9 — yaw rate and speed of the validation manoeuvre (25 km/h, −1 rad, 600/400 N m).
 * Figs. 10–17 — wear of each tire and the four wear differences against time for the
   speed, brake, steering and road sweeps of the paper's case table (docs/model.md §9).
-* A tornado chart: elasticities of the total wear (four tires) and of the stopping
-  distance at the paper's reference case, as the change for ±10% of each input.
+* A tornado chart: the change of the total wear (four tires) and of the stopping
+  distance at the paper's reference case for ±10% of each input, from real runs, with
+  the linearised elasticities beside them (labelled).
 
 Every figure is a PNG with labelled axes and units; wear is in mg. Runs that spin are
 drawn dotted and say so in the legend (the paper's trends are read on runs that do not).
@@ -27,7 +28,7 @@ from ._friction import persson_components, savkoor_friction
 from ._maneuver import MANEUVER_FIELDS, REFERENCE_MANEUVER, Maneuver
 from ._params import ROADS, default_params
 from ._simulate import DEFAULT_DT
-from ._sensitivity import sensitivity
+from ._sensitivity import tornado_table
 from ._sweep import sweep
 from ._units import KG_TO_MG
 from ._wear import DIFFERENCES, WHEELS, differences
@@ -336,34 +337,43 @@ def fig9(path, res):
 def tornado(path, params=None, *, wrt=TORNADO_WRT, dt=DEFAULT_DT, maneuver=None):
     """Tornado chart: change of total wear and stopping distance for ±10% of each input.
 
-    Linearised from the elasticities of :func:`~twqd_jax.sensitivity` at the paper's
-    reference case (20 m/s, −1.5 rad, 700/450 N m): Δy/y ≈ ε·(±0.1).
+    The bars are real runs (:func:`~twqd_jax.tornado_table`: one sweep of the point and
+    each input at 0.9× and 1.1×) at the paper's reference case (20 m/s, −1.5 rad,
+    700/450 N m); the black ticks are the linearised ±ε·10% of
+    :func:`~twqd_jax.sensitivity`, labelled as such. Returns the
+    :class:`~twqd_jax.TornadoTable`.
     """
     plt = _plt()
     params = default_params() if params is None else params
     maneuver = Maneuver(**REFERENCE_MANEUVER) if maneuver is None else maneuver
     outs = ("total_wear_all", "stopping_distance")
-    tab = sensitivity(params, maneuver, wrt=wrt, outputs=outs, dt=dt)
+    tab = tornado_table(params, maneuver, wrt=wrt, outputs=outs, dt=dt, linearised=True)
     fig, axes = plt.subplots(1, 2, figsize=(11, 0.45 * len(wrt) + 1.8))
     titles = {"total_wear_all": "total wear (four tires)", "stopping_distance": "stopping distance"}
     for ax, o in zip(axes, outs):
-        e = np.nan_to_num(tab.elasticity[tab.outputs.index(o)]) * 10.0  # % per +10%
-        order = np.argsort(np.abs(e))
+        i = tab.outputs.index(o)
+        up = np.nan_to_num(tab.change_plus[i]) * 100.0
+        down = np.nan_to_num(tab.change_minus[i]) * 100.0
+        lin = np.nan_to_num(tab.linearised[i]) * 100.0
+        order = np.argsort(np.maximum(np.abs(up), np.abs(down)))
         names = [tab.inputs[k] for k in order]
-        ax.barh(range(len(e)), e[order], color="tab:red", label="+10% of the input")
-        ax.barh(range(len(e)), -e[order], color="tab:blue", label="−10% of the input")
-        ax.set_yticks(range(len(e)))
+        rows = np.arange(len(order))
+        ax.barh(rows, up[order], color="tab:red", label="+10% of the input (run)")
+        ax.barh(rows, down[order], color="tab:blue", label="−10% of the input (run)")
+        ax.plot(np.concatenate([lin[order], -lin[order]]), np.concatenate([rows, rows]), "k|",
+                ms=14, mew=2, label="linearised ±ε·10%")  # fmt: skip
+        ax.set_yticks(rows)
         ax.set_yticklabels(names)
         ax.axvline(0, color="k", lw=0.8)
         ax.set_xlabel(f"change of {titles[o]} [%]")
-        y = tab.y[tab.outputs.index(o)]
+        y = tab.y[i]
         val = f"{y * KG_TO_MG:.3f} mg" if o.startswith("total") else f"{y:.1f} m"
         ax.set_title(f"{titles[o]} = {val} at the reference case")
         ax.grid(alpha=0.3, axis="x")
-        ax.legend(loc="lower right")
+        ax.legend(loc="lower right", fontsize=8)
     fig.suptitle(
-        "Sensitivity (linearised, ±10% of each input): 20 m/s, −1.5 rad, 700/450 N m"
-        + ("  — the reference run spins" if tab.spun else "")
+        "Sensitivity (runs at ±10% of each input): 20 m/s, −1.5 rad, 700/450 N m"
+        + ("  — the reference run spins" if bool(tab.spun[0]) else "")
     )
     fig.tight_layout()
     fig.savefig(path, dpi=100)

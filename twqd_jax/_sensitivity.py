@@ -8,6 +8,11 @@ tens of outputs) — with respect to manoeuvre inputs and any parameter leaves b
 
 Elasticities ε_ij = ∂ log y_i / ∂ log x_j = (∂y_i/∂x_j)·x_j / y_i: the percentage change
 of an output per percent change of an input, comparable across units.
+
+:func:`tornado_table` is the finite counterpart a tornado chart shows: the relative change
+of each output when each input alone is moved by ±10% (or any step), from real runs (one
+:func:`~twqd_jax.sweep` of 2p + 1 scenarios), since the response is not linear over ±10%
+(``rubber.wear_b`` changes the wear by +129% / −56%, where the elasticity says ±83%).
 """
 
 from __future__ import annotations
@@ -216,3 +221,112 @@ def units(name: str) -> str:
     group, _, leaf = name.partition(".")
     info = PARAM_INFO.get(group, {}).get(leaf)
     return info.unit if info is not None else ""
+
+
+@dataclasses.dataclass(frozen=True)
+class TornadoTable:
+    """Relative change of outputs (rows) when each input (column) alone moves by ±step.
+
+    Attributes:
+        inputs: (p,) input names.  outputs: (m,) output names (SI: wear in kg).
+        step: the relative step (0.1: ±10%).
+        x: (p,) input values.  y: (m,) outputs at the point.
+        y_minus, y_plus: (m, p) outputs of the runs at x_j·(1 − step) and x_j·(1 + step).
+        change_minus, change_plus: (m, p) relative changes y_±/y − 1 (``nan`` where y is
+            0 or x_j is 0, which ±step does not move).
+        linearised: (m, p) ε·step from :func:`sensitivity` (the first-order estimate of
+            the same change, labelled as such), or ``None`` when not requested.
+        spun, finite: (2p + 1,) flags of the runs (the point first, then −/+ per input).
+    """
+
+    inputs: tuple
+    outputs: tuple
+    step: float
+    x: np.ndarray
+    y: np.ndarray
+    y_minus: np.ndarray
+    y_plus: np.ndarray
+    change_minus: np.ndarray
+    change_plus: np.ndarray
+    linearised: np.ndarray | None
+    spun: np.ndarray
+    finite: np.ndarray
+
+    def change(self, output: str, wrt: str, sign: int = +1) -> float:
+        """Relative change of ``output`` for ``wrt`` · (1 + sign·step)."""
+        c = self.change_plus if sign > 0 else self.change_minus
+        return float(c[self.outputs.index(output), self.inputs.index(wrt)])
+
+
+def tornado_table(
+    params,
+    maneuver: Maneuver,
+    *,
+    wrt=DEFAULT_WRT,
+    outputs=("total_wear_all", "stopping_distance"),
+    step: float = 0.1,
+    dt: float = DEFAULT_DT,
+    duration=None,
+    linearised: bool = False,
+) -> TornadoTable:
+    """Real ±``step`` runs of each input: the numbers of a tornado chart.
+
+    One :func:`~twqd_jax.sweep` of 2p + 1 scenarios: the point, then x_j·(1 − step) and
+    x_j·(1 + step) for each input j with the others at the point.
+
+    Args:
+        params: :class:`~twqd_jax.Params` (scalar leaves).
+        maneuver: :class:`~twqd_jax.Maneuver` (scalars).
+        wrt: input names, as for :func:`sensitivity`.
+        outputs: flat summary names (:data:`~twqd_jax.FLAT_OUTPUTS`).
+        step: relative step in (0, 1) (0.1: ±10%).
+        dt: RK4 step [s].  duration: horizon [s] (default: every run stops).
+        linearised: also compute ε·step from :func:`sensitivity` (one forward-mode pass).
+
+    Returns:
+        :class:`TornadoTable`.
+    """
+    from ._sweep import sweep
+
+    check_maneuver(maneuver)
+    wrt, outputs = tuple(wrt), tuple(outputs)
+    if not wrt:
+        raise ValueError("wrt must name at least one input")
+    if not (0.0 < float(step) < 1.0):
+        raise ValueError(f"step must be a relative change in (0, 1), got {step}")
+    _check_names(wrt, outputs, params)
+    x = np.asarray(
+        [float(getattr(maneuver, n)) if n in MANEUVER_FIELDS else float(get_leaf(params, n))
+         for n in wrt]
+    )  # fmt: skip
+    p, n = len(wrt), 2 * len(wrt) + 1
+    cols = np.tile(x, (n, 1))  # (n, p): row 0 the point, rows 2j+1 / 2j+2 input j −/+
+    for j in range(p):
+        cols[2 * j + 1, j] = x[j] * (1.0 - step)
+        cols[2 * j + 2, j] = x[j] * (1.0 + step)
+    man_fields = {f: np.full(n, float(getattr(maneuver, f))) for f in MANEUVER_FIELDS}
+    leaves = {}
+    for j, name in enumerate(wrt):
+        if name in MANEUVER_FIELDS:
+            man_fields[name] = cols[:, j]
+        else:
+            leaves[name] = cols[:, j]
+    batched = with_leaves(params, leaves) if leaves else params
+    res = sweep(batched, Maneuver(**man_fields), dt=dt, duration=duration, outputs=None)
+    flat = res.outputs()
+    ys = np.stack([np.asarray(flat[o], dtype=float) for o in outputs])  # (m, n)
+    y = ys[:, 0]
+    y_minus, y_plus = ys[:, 1::2], ys[:, 2::2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        moves = (x != 0)[None, :] & (y != 0)[:, None]
+        c_minus = np.where(moves, y_minus / y[:, None] - 1.0, np.nan)
+        c_plus = np.where(moves, y_plus / y[:, None] - 1.0, np.nan)
+    lin = None
+    if linearised:
+        tab = sensitivity(params, maneuver, wrt=wrt, outputs=outputs, dt=dt, duration=duration)
+        lin = tab.elasticity * step
+    return TornadoTable(
+        inputs=wrt, outputs=outputs, step=float(step), x=x, y=y, y_minus=y_minus,
+        y_plus=y_plus, change_minus=c_minus, change_plus=c_plus, linearised=lin,
+        spun=np.asarray(res.summary.spun), finite=np.asarray(res.summary.finite),
+    )  # fmt: skip
