@@ -657,17 +657,34 @@ def reconstruct_case(case, *, out=None, progress=None, plot=True, command=None,
         warnings.simplefilter("always")
         rec = reconstruct(case.observation, case.params, progress=progress, **kwargs)
     if command is None:
-        command = "twqd reconstruct " + _quote(os.fspath(case.path))
+        command = _command(case, out, overrides)
     write_report(rec, out, inputs=case.inputs(), command=command, case=case.settings(),
                  drag_factor=case.drag_factor, plot=plot,
                  python_warnings=[str(w.message) for w in caught])  # fmt: skip
     return rec
 
 
-def _quote(s: str) -> str:
+def _command(case, out, overrides) -> str:
+    """The ``twqd reconstruct`` command equivalent to :func:`reconstruct_case`'s call;
+    overrides with no command-line form are named after a ``#``."""
     import shlex
 
-    return shlex.quote(s)
+    words = ["twqd", "reconstruct", os.fspath(case.path)]
+    if Path(out) != case.out:
+        words.append(f"--out={os.fspath(out)}")
+    rest = dict(overrides)
+    if "n_starts" in rest:
+        words.append(f"--starts={rest.pop('n_starts')}")
+    if "seed" in rest:
+        words.append(f"--seed={rest.pop('seed')}")
+    if rest.get("profile") is False:
+        rest.pop("profile")
+        words.append("--no-profile")
+    text = shlex.join(words)
+    if rest:
+        text += "  # and, in Python, reconstruct_case(..., " + ", ".join(
+            f"{k}={v!r}" for k, v in rest.items()) + ")"
+    return text
 
 
 TEMPLATE = '''\

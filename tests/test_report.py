@@ -301,6 +301,10 @@ def test_reconstruct_case_python_route(run, tmp_path, monkeypatch):
                                    out=tmp_path / "py", plot=False)  # fmt: skip
     assert rec is run[1]
     record = json.loads((tmp_path / "py" / "reconstruction.json").read_text())
-    assert record["command"] == f"twqd reconstruct {run[0] / 'case.toml'}"
+    assert record["command"] == f"twqd reconstruct {run[0] / 'case.toml'} --out={tmp_path / 'py'}"
+    inverse.reconstruct_case(inverse.load_case(run[0] / "case.toml", check_out=False),
+                             out=tmp_path / "py", plot=False, n_starts=3, profile=False)
+    record = json.loads((tmp_path / "py" / "reconstruction.json").read_text())
+    assert record["command"].endswith("--starts=3 --no-profile")
     assert Path(tmp_path / "py" / "report.html").exists()
     assert not (tmp_path / "py" / "fit.png").exists()
