@@ -131,7 +131,10 @@ def test_round_floats_to_the_computation_precision():
     got = _common.round_floats({"a": noisy, "b": [np.float32(0.1), 3, True], "c": "x"}, 7)
     assert got == {"a": 4879.22, "b": [0.1, 3, True], "c": "x"}
     assert _common.round_floats(float("nan"), 7) != _common.round_floats(float("nan"), 7)
-    assert _common.output_digits() == 7  # twqd runs in float32 unless jax_enable_x64
+    import jax
+
+    x64 = jax.config.jax_enable_x64  # twqd runs in float32 unless jax_enable_x64
+    assert _common.output_digits() == (10 if x64 else 7)
     assert _common.round_sig(1.23456789012345, 10) == 1.234567890
 
 
