@@ -50,3 +50,7 @@ def test_sweeps_sensitivities_notebook():
 
 def test_reconstruction_notebook():
     _run("02_reconstruction.ipynb")
+
+
+def test_case_to_report_notebook():
+    _run("04_case_to_report.ipynb")

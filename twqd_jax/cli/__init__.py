@@ -22,10 +22,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import figures, params, reconstruct, simulate, sweep
+from . import case, figures, params, reconstruct, simulate, sweep
 from ._common import EXIT_FAILED, EXIT_OK, EXIT_USAGE, ComputationFailed, report_warnings
 
-COMMANDS = (simulate, reconstruct, sweep, figures, params)
+COMMANDS = (simulate, reconstruct, case, sweep, figures, params)
 """The subcommand modules, in the order ``twqd --help`` lists them."""
 
 

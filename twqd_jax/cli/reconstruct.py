@@ -24,7 +24,8 @@ import warnings
 import inverse
 
 from .. import MANEUVER_TABLE, PARAM_INFO
-from ._common import add_model_args, params_from_args, parse_value
+from ._common import EXIT_FAILED, EXIT_OK, add_model_args, params_from_args
+from ._common import parse_value
 
 EPILOG = """\
 The mark file is CSV with a header wheel,s,deposit[,sigma]: wheel FL/FR/RL/RR, s metres along
@@ -47,7 +48,6 @@ Exit status: 0 success; 1 the computation failed or no start converged (the repo
 so); 2 bad usage or input (nothing computed, nothing written).
 """
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 CASE_OPTIONS = ("out", "starts", "seed", "no_profile", "no_plot", "no_cache", "quiet")
 """The options that may stand beside a case file (they override its values)."""
 DEFAULT_OUT = "twqd-reconstruct"
