@@ -307,8 +307,10 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         if stable or s2 < 1e-12:  # (an exact fit: no noise to estimate)
             break
         say(f"refitting with the residuals' noise level s2 = {s2:.3g} and AR(1) rho = {rho:.2f}")
-        # every start from the best point: they agree at once (the stage's one compile)
-        z0 = np.repeat(out["z"][best_start(out)][None, :], out["z"].shape[0], axis=0)
+        # one lane from the best point (five identical lanes cost five times as much per
+        # iteration; the one-lane loop compiles once and serves every refit and the
+        # final evaluation)
+        z0 = out["z"][best_start(out)][None, :]
         out = solve(prob, None, max_iter=max_iter, guide_iter=0,
                     data=prob.with_noise(s2, rho), z0=z0)  # fmt: skip
         s2_used, rho_used = s2, rho
@@ -333,7 +335,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         it_fit = int(out["it"][b])
         z_med = z_from_theta(med["theta"], prob.bounds[:, 0], prob.bounds[:, 1])
         out = solve(prob, None, max_iter=0, guide_iter=0, data=prob.with_noise(s2_used, rho_used),
-                    z0=np.repeat(z_med[None, :], out["z"].shape[0], axis=0))  # fmt: skip
+                    z0=z_med[None, :])  # fmt: skip
         out["converged"] = np.full(out["z"].shape[0], conv_fit)
         out["it"] = np.full(out["z"].shape[0], it_fit)
     t_solve = time.perf_counter() - t0
