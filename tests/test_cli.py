@@ -142,3 +142,27 @@ def test_show_in_us_units_keeps_si_beside():
     assert _common.show(20.1168, "speed", "us") == "45.00 mph (20.12 m/s)"
     assert _common.show(30.48, "length", "us", ".1f") == "100.0 ft (30.5 m)"
     assert _common.show(20.0, "speed", "si") == "20.00 m/s"
+
+
+def test_reconstruct_units_us_shows_mph_ft_with_si_beside():
+    """``twqd reconstruct --units us``: each reported unknown with a US unit, converted
+    exactly (1 mph = 0.44704 m/s, 1 lbf ft = 1.3558179483314004 N m), SI beside it;
+    dimensionless unknowns are not repeated."""
+    import types
+
+    from twqd_jax.cli.reconstruct import format_in_units
+
+    rec = types.SimpleNamespace(
+        unknowns=("v0", "brake_torque_front", "mu_scale", "impact_speed"),
+        values={"v0": 22.352, "brake_torque_front": 1355.8179483314004, "mu_scale": 1.0,
+                "impact_speed": 4.4704},
+        ci95=[(20.1168, 24.5872), (1000.0, 1600.0), (0.9, 1.1), (0.0, 8.9408)],
+    )  # fmt: skip
+    text = format_in_units(rec, "us")
+    lines = text.splitlines()
+    assert lines[0].startswith("in us units")
+    assert "50.00 mph (22.35 m/s), 95% interval [45.00, 55.00] mph" in lines[1]
+    assert lines[2].startswith("brake_torque_front") and "1000.00 lbf ft (1355.82 N m)" in lines[2]
+    assert "mu_scale" not in text
+    assert "10.00 mph (4.47 m/s), 95% interval [0.00, 20.00] mph" in lines[3]
+    assert format_in_units(rec, "si") == ""

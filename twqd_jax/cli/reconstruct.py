@@ -25,7 +25,8 @@ import inverse
 
 from .. import MANEUVER_TABLE, PARAM_INFO
 from ._common import EXIT_FAILED, EXIT_OK, add_model_args, params_from_args
-from ._common import parse_value
+from ._common import add_units_arg, in_units, parse_value, show
+from .._units import SI_UNIT, display_unit
 
 EPILOG = """\
 The mark file is CSV with a header wheel,s,deposit[,sigma]: wheel FL/FR/RL/RR, s metres along
@@ -41,14 +42,14 @@ Example (the shipped file):  twqd reconstruct --out ./twqd-reconstruct
 A case file holds the whole case (marks, vehicle, road, known values, priors, where the
 marks end, output folder; `twqd case init DIR` writes a commented template):
   twqd reconstruct examples/rest_case.toml
-Beside a case file only --out, --starts, --seed, --no-profile, --no-plot, --no-cache and
---quiet may be given (they override the file); any other option is refused: put it in the
+Beside a case file only --out, --starts, --seed, --no-profile, --no-plot, --no-cache,
+--quiet and --units may be given (they override the file); any other option is refused: put it in the
 case file. Every run writes reconstruction.json and report.html (docs/report-schema.md).
 Exit status: 0 success; 1 the computation failed or no start converged (the report says
 so); 2 bad usage or input (nothing computed, nothing written).
 """
 
-CASE_OPTIONS = ("out", "starts", "seed", "no_profile", "no_plot", "no_cache", "quiet")
+CASE_OPTIONS = ("out", "starts", "seed", "no_profile", "no_plot", "no_cache", "quiet", "units")
 """The options that may stand beside a case file (they override its values)."""
 DEFAULT_OUT = "twqd-reconstruct"
 DEFAULT_STARTS, DEFAULT_SEED = 8, 0
@@ -58,6 +59,33 @@ def _dimension(name: str) -> str:
     """Dimension of an unknown: a manoeuvre field, or a road parameter (``mu_scale``)."""
     info = MANEUVER_TABLE.get(name) or PARAM_INFO["road"][name]
     return info.dimension
+
+
+def _reported_dimension(name: str):
+    """Dimension of any reported unknown (a manoeuvre field, a parameter leaf fitted
+    under a prior, ``impact_speed``), or None where none is known."""
+    if name == "impact_speed":
+        return "speed"
+    if name in MANEUVER_TABLE:
+        return MANEUVER_TABLE[name].dimension
+    for group in PARAM_INFO.values():
+        if name in group:
+            return group[name].dimension
+    return None
+
+
+def format_in_units(rec, units: str) -> str:
+    """The reported unknowns that ``units`` shows in another unit than SI, one line each:
+    ``v0  47.41 mph (21.19 m/s), 95% interval [43.14, 51.48] mph``; ``""`` for ``si``."""
+    lines = []
+    for j, name in enumerate(rec.unknowns):
+        dim = _reported_dimension(name)
+        if dim is None or display_unit(dim, units) == SI_UNIT[dim]:
+            continue
+        lo, hi = (in_units(x, dim, units) for x in rec.ci95[j])
+        lines.append(f"{name:<18}  {show(rec.values[name], dim, units)}, 95% interval "
+                     f"[{lo:.2f}, {hi:.2f}] {display_unit(dim, units)}")  # fmt: skip
+    return "\n".join(([f"in {units} units (the files stay SI):"] if lines else []) + lines)
 
 
 def add_parser(subparsers):
@@ -116,6 +144,7 @@ def add_parser(subparsers):
                    help="do not use the on-disk compilation cache (~/.cache/twqd-jax)")  # fmt: skip
     p.add_argument("--quiet", action="store_true",
                    help="no progress messages (warnings and errors are still printed)")
+    add_units_arg(p)
     p.set_defaults(func=run, reconstruct_parser=p)
     return p
 
@@ -284,7 +313,7 @@ def _prepare_case(args, say):
         raise ValueError(f"{', '.join(mixed)} cannot be given beside a case file "
                          f"({args.marks}): put {'it' if len(mixed) == 1 else 'them'} in the "
                          "case file; beside it only --out, --starts, --seed, --no-profile, "
-                         "--no-plot, --no-cache and --quiet")  # fmt: skip
+                         "--no-plot, --no-cache, --quiet and --units")  # fmt: skip
     case = inverse.load_case(args.marks, check_out=args.out is None)
     kwargs = case.reconstruct_kwargs()
     if args.starts is not None:
@@ -343,6 +372,8 @@ def run(args) -> int:
             return EXIT_FAILED
         table = inverse.format_table(rec)
         print("\n".join(ln for ln in table.splitlines() if not ln.startswith("WARNING: ")))
+        if args.units != "si":
+            print("\n" + format_in_units(rec, args.units))
         if not args.no_plot:
             say("plotting")
         inverse.write_report(rec, out, plot=not args.no_plot, inputs=inputs,
