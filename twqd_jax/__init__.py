@@ -36,6 +36,7 @@ from ._friction import (
     table_friction,
 )
 from ._lm import LMResult, LMState, lm_init, lm_step
+from ._inputs import Profile
 from ._maneuver import (
     MANEUVER_FIELDS,
     MANEUVER_TABLE,
@@ -144,6 +145,7 @@ __all__ = [
     "FrictionTable",
     "Maneuver",
     "Params",
+    "Profile",
     "RoadParams",
     "RubberParams",
     "SensitivityTable",

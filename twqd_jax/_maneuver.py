@@ -13,22 +13,29 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
+from ._inputs import PROFILE_FIELDS, Profile, check_profile
 from ._pytree import field_names, pytree_dataclass
 
 
-@pytree_dataclass
+@pytree_dataclass(meta=("anti_lock",))
 class Maneuver:
-    """Inputs of one braking / steering manoeuvre, applied at t = 0 and held.
+    """Inputs of one braking / steering manoeuvre, applied at t = 0.
 
     Attributes:
         v0: initial speed [m/s].
         steering_wheel_angle: steering-wheel angle [rad]; road-wheel angle = this / i_s.
             Negative is a right turn (ISO 8855).
-        brake_torque_front, brake_torque_rear: brake torque on each front / rear wheel [N m].
+        brake_torque_front, brake_torque_rear: brake torque the driver demands on each
+            front / rear wheel [N m].
         ramp_time: duration of the smooth input ramp [s]; 0 applies a step.
+        anti_lock: static bool (part of the compiled structure, not a leaf): an anti-lock
+            controller per wheel limits the applied brake torque to keep the wheel's slip
+            in its band (docs/model.md §4.11); False (default) applies the demand.
 
-    Every field may be a scalar or (for ``vmap``/sweeps) a batched array. Ranges:
-    :data:`MANEUVER_TABLE`.
+    The steering-wheel angle and the two brake torques are each a constant, held after
+    the ramp, or a :class:`~twqd_jax.Profile` (a piecewise-linear history [s; the field's
+    unit], docs/model.md §4.10); the ramp multiplies either. Every leaf may be batched
+    (leading axis) for ``vmap``/sweeps. Ranges: :data:`MANEUVER_TABLE`.
     """
 
     v0: jax.Array
@@ -36,6 +43,7 @@ class Maneuver:
     brake_torque_front: jax.Array
     brake_torque_rear: jax.Array
     ramp_time: jax.Array = 0.15
+    anti_lock: bool = False
 
 
 class FieldInfo(NamedTuple):
@@ -84,8 +92,10 @@ MANEUVER_TABLE: dict[str, FieldInfo] = {
 }  # fmt: skip
 """Every field of :class:`Maneuver`, in field order: unit, range, option, text."""
 
-MANEUVER_FIELDS = tuple(field_names(Maneuver))
+# the numeric fields (the leaves); ``anti_lock`` is a static switch, not in the table
+MANEUVER_FIELDS = tuple(n for n in field_names(Maneuver) if n != "anti_lock")
 assert MANEUVER_FIELDS == tuple(MANEUVER_TABLE)
+assert set(PROFILE_FIELDS) <= set(MANEUVER_FIELDS)
 
 REFERENCE_MANEUVER = {name: info.reference for name, info in MANEUVER_TABLE.items()}
 """The paper's reference case: 20 m/s, −1.5 rad, 700 / 450 N m, 0.15 s ramp."""
@@ -93,11 +103,22 @@ REFERENCE_MANEUVER = {name: info.reference for name, info in MANEUVER_TABLE.item
 
 def check_maneuver(maneuver) -> None:
     """Raise ``ValueError`` naming the field if a concrete manoeuvre value is out of range
-    (:data:`MANEUVER_TABLE`) or not finite; traced values are left to the run's status."""
+    (:data:`MANEUVER_TABLE`) or not finite, a :class:`~twqd_jax.Profile` is malformed
+    (times finite, ≥ 0 s, strictly increasing; values finite and in the field's range) or
+    given for a field that takes none, or ``anti_lock`` is not a bool; traced values are
+    left to the run's status."""
     if not isinstance(maneuver, Maneuver):
         raise ValueError(f"maneuver must be a twqd_jax.Maneuver, got {type(maneuver).__name__}")
+    if not isinstance(maneuver.anti_lock, (bool, np.bool_)):
+        raise ValueError(f"maneuver.anti_lock must be True or False, got {maneuver.anti_lock!r}")
     for name, info in MANEUVER_TABLE.items():
         x = getattr(maneuver, name)
+        if isinstance(x, Profile):
+            if name not in PROFILE_FIELDS:
+                raise ValueError(f"maneuver.{name} must be a number [{info.unit}], not a "
+                                 f"Profile (Profiles: {', '.join(PROFILE_FIELDS)})")  # fmt: skip
+            check_profile(name, x, info.lo, info.hi, info.closed_lo, info.range_text())
+            continue
         if isinstance(x, jax.core.Tracer):
             continue
         arr = np.asarray(x, dtype=float)

@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from ._inputs import PROFILE_FIELDS, Profile, input_anchor_terms
 from ._maneuver import Maneuver, check_maneuver
 from ._pytree import pytree_dataclass
 from ._summary import SPIN_SIDESLIP, SPIN_YAW, all_finite, sideslip_series, stopped_at
@@ -45,7 +46,10 @@ class Trajectory:
     Per wheel, shape (n, 4), order FL, FR, RL, RR: ``omega`` [rad/s], ``fx``, ``fy`` (wheel
     frame) and ``fz`` [N], ``slip_ratio`` [-], ``slip_angle`` [rad], ``mu`` [-],
     ``friction_power`` [W], ``wear_rate`` [kg/s], ``wear`` (cumulative) [kg],
-    ``path_length`` [m], ``deposit`` (rubber per metre of the wheel's path) [kg/m].
+    ``path_length`` [m], ``deposit`` (rubber per metre of the wheel's path) [kg/m],
+    ``brake_torque`` (the torque the brake system applies to the wheel: the driver's
+    ramped demand, or with ``anti_lock`` what the anti-lock modulator lets through; a
+    locked wheel's brake holds it with less) [N m].
 
     Scalars: ``stop_time`` [s], ``stopping_distance`` (CG path) [m], ``max_sideslip``
     [rad], ``spun`` (bool: turned > 45° or sideslip > 10°), ``stopped`` (bool: the speed
@@ -78,6 +82,7 @@ class Trajectory:
     wear: jax.Array
     path_length: jax.Array
     deposit: jax.Array
+    brake_torque: jax.Array
     stop_time: jax.Array
     stopping_distance: jax.Array
     max_sideslip: jax.Array
@@ -129,7 +134,7 @@ def _series(state: VehicleState, aux: dict) -> dict:
         fx=aux["fx"], fy=aux["fy"], fz=aux["fz"], slip_ratio=aux["slip_ratio"],
         slip_angle=aux["slip_angle"], mu=aux["mu"], friction_power=aux["friction_power"],
         wear_rate=aux["wear_rate"], wear=state.wear, path_length=state.path,
-        deposit=aux["deposit"],
+        deposit=aux["deposit"], brake_torque=aux["brake_torque"],
     )  # fmt: skip
 
 
@@ -148,8 +153,10 @@ def carry_anchor(maneuver, table):
     """A zero that depends on every manoeuvre field and the friction scale. Added to a
     time loop's initial carry, it gives every leaf the tangent and batch structure it will
     have after one step, so ``jvp``/``vmap`` of nested loops need no fixpoint re-traces of
-    the right-hand side (tracing the reconstruction's solver: 6.4 → 1.0 s)."""
-    return 0.0 * (sum(jax.tree_util.tree_leaves(maneuver)) + table.scale)
+    the right-hand side (tracing the reconstruction's solver: 6.4 → 1.0 s). A
+    :class:`~twqd_jax.Profile` contributes the sums over its knots (the anchor keeps the
+    shape of a scalar input)."""
+    return 0.0 * (sum(input_anchor_terms(maneuver)) + table.scale)
 
 
 def _simulate_impl(params, maneuver, table, dt, n_steps):
@@ -165,7 +172,7 @@ def _simulate_impl(params, maneuver, table, dt, n_steps):
     """
     if table is None:
         table = build_friction_table(params.road, params.rubber)
-    s0 = initial_state(params, maneuver.v0)
+    s0 = initial_state(params, maneuver.v0, anti_lock=maneuver.anti_lock)
     _, unravel = ravel_pytree(s0)
     final, _, rows, _ = run_steps(
         model_step(maneuver, params, table), s0, n_steps, dt, moving=still_moving,
@@ -229,7 +236,15 @@ def stop_time_estimates(params, maneuver) -> np.ndarray:
     the smaller of the brake-limited one (:func:`brake_deceleration`) and 1.1 g times
     ``road.mu_scale`` (capped at 1), plus rolling resistance; the estimate adds 30% and the
     ramp. Returns an array of the broadcast batch shape (0-d for scalars).
+
+    A brake torque given as a :class:`~twqd_jax.Profile`: the estimate is the time at
+    which the integral of that deceleration along the history (the knots interpolated,
+    the last value held) reaches 1.3 v0, plus the ramp — for constants the same number.
+    A history that releases the brake early gives a long (rolling-resistance) estimate:
+    conservative, as the horizon must be.
     """
+    if any(isinstance(getattr(maneuver, n), Profile) for n in PROFILE_FIELDS[1:]):
+        return _profile_stop_times(params, maneuver)
     veh = params.vehicle
     f = lambda x: np.asarray(x, dtype=float)  # noqa: E731
     g = f(veh.g)
@@ -241,6 +256,49 @@ def stop_time_estimates(params, maneuver) -> np.ndarray:
     mu_scale = np.minimum(f(params.road.mu_scale), 1.0)
     decel = np.minimum(decel_brake, 1.1 * g * mu_scale) + f(veh.f_r) * g
     return 1.3 * f(maneuver.v0) / np.maximum(decel, 1e-6) + f(maneuver.ramp_time)
+
+
+def _profile_stop_times(params, maneuver) -> np.ndarray:
+    """:func:`stop_time_estimates` when a brake torque is a Profile (concrete values)."""
+    veh = params.vehicle
+    f = lambda x: np.asarray(x, dtype=float)  # noqa: E731
+    front, rear = maneuver.brake_torque_front, maneuver.brake_torque_rear
+
+    def knots(x):  # (times (.., k), values (.., k)); a constant is one knot at t = 0
+        if isinstance(x, Profile):
+            return f(x.times), f(x.values)
+        return np.zeros(np.shape(x) + (1,)), f(x)[..., None]
+
+    (tf, vf), (tr, vr) = knots(front), knots(rear)
+    scal = [f(veh.g), f(veh.R_e), f(veh.m), f(veh.f_r), np.minimum(f(params.road.mu_scale), 1.0),
+            f(maneuver.v0), f(maneuver.ramp_time)]  # fmt: skip
+    shape = np.broadcast_shapes(*(x.shape for x in scal), tf.shape[:-1], vf.shape[:-1],
+                                tr.shape[:-1], vr.shape[:-1])  # fmt: skip
+    n = int(np.prod(shape))
+    flat = lambda x: np.broadcast_to(x, shape).reshape(n)  # noqa: E731
+    flat_k = lambda x: np.broadcast_to(x, shape + x.shape[-1:]).reshape(n, x.shape[-1])  # noqa: E731
+    g, r_e, m, f_r, mu, v0, ramp = (flat(x) for x in scal)
+    tf, vf, tr, vr = flat_k(tf), flat_k(vf), flat_k(tr), flat_k(vr)
+    out = np.empty(n)
+    sub = np.linspace(0.0, 1.0, 33)
+    for j in range(n):
+        nodes = np.union1d(np.concatenate([[0.0], tf[j], tr[j]]), [])
+        t = np.unique(np.concatenate([a + (b - a) * sub for a, b in zip(nodes[:-1], nodes[1:])]
+                                     or [nodes]))  # fmt: skip
+
+        def decel(tt):
+            tq = np.interp(tt, tf[j], vf[j]) + np.interp(tt, tr[j], vr[j])
+            return np.minimum(2.0 * tq / (r_e[j] * m[j]), 1.1 * g[j] * mu[j]) + f_r[j] * g[j]
+
+        d = decel(t)
+        speed_lost = np.concatenate([[0.0], np.cumsum(0.5 * (d[1:] + d[:-1]) * np.diff(t))])
+        need = 1.3 * v0[j]
+        if speed_lost[-1] >= need:
+            t_stop = float(np.interp(need, speed_lost, t))
+        else:
+            t_stop = t[-1] + (need - speed_lost[-1]) / max(float(d[-1]), 1e-6)
+        out[j] = t_stop + ramp[j]
+    return out.reshape(shape)
 
 
 def estimate_stop_time(params, maneuver) -> float:

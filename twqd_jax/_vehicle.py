@@ -13,6 +13,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ._abs import abs_applied, abs_rate
+from ._inputs import driver_inputs
 from ._pytree import pytree_dataclass
 from ._friction import FrictionTable, table_friction
 from ._params import static_loads
@@ -53,6 +55,9 @@ class VehicleState:
         gate: the one-way stop latch in [0, 1] (1 while moving); the step scales every
             rate by it (:func:`apply_latch`) and advances it after the step
             (:func:`update_stop_gate`); it is not integrated.
+        abs_release: (4,) brake torque the anti-lock modulator withholds from the driver's
+            demand [N m] (docs/model.md §4.11); ``None`` (no leaf) unless the state was
+            made for ``anti_lock=True``, so a run without ABS has exactly the leaves above.
     """
 
     u: jax.Array
@@ -81,10 +86,14 @@ class VehicleState:
     e_fric: jax.Array
     e_nc: jax.Array
     gate: jax.Array
+    abs_release: jax.Array | None = None
 
 
-def initial_state(params, v0) -> VehicleState:
-    """Initial state (docs/model.md §4.1): u = v0 [m/s], ω_i = v0/R_e, everything else zero."""
+def initial_state(params, v0, anti_lock: bool = False) -> VehicleState:
+    """Initial state (docs/model.md §4.1): u = v0 [m/s], ω_i = v0/R_e, everything else zero.
+
+    ``anti_lock`` (static bool, the manoeuvre's ``anti_lock``) adds the modulator's state
+    ``abs_release`` = 0 N m (the demand passes unchanged at the onset)."""
     v0 = jnp.asarray(v0)
     z = jnp.zeros_like(v0)
     z4 = jnp.zeros((4,), v0.dtype)
@@ -94,6 +103,7 @@ def initial_state(params, v0) -> VehicleState:
         x=z, y=z, yaw=z, slip_x=z4, slip_y=z4, ax_lag=z, ay_lag=z,
         wear=z4, path=z4, distance=z, moving_time=z,
         e_brake=z, e_roll=z, e_aero=z, e_damp=z, e_fric=z4, e_nc=z, gate=jnp.ones_like(v0),
+        abs_release=z4 if anti_lock else None,
     )  # fmt: skip
 
 
@@ -103,12 +113,6 @@ def wheel_geometry(vehicle):
     xs = jnp.stack([a, a, -b, -b])
     ys = jnp.stack([0.5 * tf, -0.5 * tf, 0.5 * tr, -0.5 * tr])
     return xs, ys
-
-
-def input_ramp(t, ramp_time):
-    """Smooth 0→1 ramp of the inputs (C¹ smoothstep over ``ramp_time`` [s]; 0 = step)."""
-    s = jnp.clip(t / jnp.maximum(ramp_time, 1e-9), 0.0, 1.0)
-    return s * s * (3.0 - 2.0 * s)
 
 
 def normal_loads(vehicle, ax, ay):
@@ -177,16 +181,17 @@ def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
         (d_state, aux): ``d_state`` a :class:`VehicleState` of rates; ``aux`` a dict of
         per-wheel (4,) arrays ``fx``, ``fy`` (wheel frame) [N], ``fz`` [N], ``slip_ratio``,
         ``slip_angle`` [rad], ``mu``, ``friction_power`` [W], ``wear_rate`` [kg/s],
-        ``deposit`` [kg/m], ``wheel_speed`` [m/s], and the scalar ``gate``.
+        ``deposit`` [kg/m], ``wheel_speed`` [m/s], ``brake_torque`` (the torque the brake
+        system applies: the driver's demand, or with ``maneuver.anti_lock`` what the
+        anti-lock modulator lets through) [N m], and the scalar ``gate``.
     """
     veh, tire, rub = params.vehicle, params.tire, params.rubber
     s = state
-    ramp = input_ramp(t, maneuver.ramp_time)
-    delta = ramp * maneuver.steering_wheel_angle / veh.i_s
+    # the driver's inputs at t (docs/model.md §4.2, §4.10): constants or Profiles, ramped
+    steer, tb_f, tb_r = driver_inputs(maneuver, t)
+    delta = steer / veh.i_s
     zero = jnp.zeros_like(delta)
     deltas = jnp.stack([delta, delta, zero, zero])
-    tb_f = ramp * maneuver.brake_torque_front
-    tb_r = ramp * maneuver.brake_torque_rear
     t_brake = jnp.stack([tb_f, tb_f, tb_r, tb_r])
 
     # kinematics (docs/model.md §4.2)
@@ -196,6 +201,12 @@ def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
     cd, sd = jnp.cos(deltas), jnp.sin(deltas)
     vx = u_i * cd + v_i * sd
     vy = -u_i * sd + v_i * cd
+    if maneuver.anti_lock:  # static: runs without ABS trace none of this (docs/model.md §4.11)
+        if s.abs_release is None:
+            raise ValueError("anti_lock=True needs a state with the modulator's leaf: "
+                             "initial_state(params, v0, anti_lock=True)")  # fmt: skip
+        t_demand = t_brake
+        t_brake = abs_applied(t_demand, s.abs_release)
     wheel_speed = jnp.sqrt(u_i * u_i + v_i * v_i + SPEED_EPS**2)
 
     # loads and slips
@@ -246,6 +257,10 @@ def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
     t_res, brake_share = resisting_torque(t_brake, roll_torque, -veh.R_e * fx, s.omega, veh.I_w,
                                           tire.tau_lock)  # fmt: skip
     omega_dot = (-veh.R_e * fx - t_res) / veh.I_w
+    if maneuver.anti_lock:  # the modulator's rate (docs/model.md §4.11)
+        d_release = abs_rate(t_demand, s.abs_release, vx, s.omega, u_dot, omega_dot, veh.R_e)
+    else:  # a state made for ABS run without it: the modulator's leaf stays as it is
+        d_release = None if s.abs_release is None else jnp.zeros_like(s.abs_release)
 
     # path (docs/model.md §4.8), wear (docs/model.md §3.4–5.4), energy terms (docs/model.md §6)
     cy, sy = jnp.cos(s.yaw), jnp.sin(s.yaw)
@@ -266,7 +281,7 @@ def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
         e_damp=veh.C_theta * s.pitch_rate**2 + veh.C_phi * s.roll_rate**2,
         e_fric=power,
         e_nc=ms * hp * s.pitch_rate * s.v * s.r + ms * hr * s.roll_rate * s.u * s.r,
-        gate=jnp.zeros_like(speed),
+        gate=jnp.zeros_like(speed), abs_release=d_release,
     )  # fmt: skip
     slip_ratio = -v_sx / jnp.sqrt(vx * vx + tire.eps_slip**2)
     slip_angle = jnp.arctan2(vy, jnp.sqrt(vx * vx + tire.eps_slip**2))
@@ -274,7 +289,7 @@ def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
         fx=fx, fy=fy, fz=fz, slip_ratio=slip_ratio, slip_angle=slip_angle, mu=mu,
         friction_power=power, wear_rate=w_rate,
         deposit=deposit_per_metre(w_rate, wheel_speed, rub),
-        wheel_speed=wheel_speed, gate=s.gate,
+        wheel_speed=wheel_speed, brake_torque=t_brake, gate=s.gate,
     )  # fmt: skip
     return d, aux
 
