@@ -435,7 +435,8 @@ def _series_template():
     from ._simulate import Trajectory
     from ._vehicle import VehicleState
 
-    vs = VehicleState(**{f: 0 for f in field_names(VehicleState)})
+    # a sweep runs without ABS: its state has no anti-lock leaf (abs_release None)
+    vs = VehicleState(**{f: (None if f == "abs_release" else 0) for f in field_names(VehicleState)})
     return Trajectory(**{f: (vs if f == "final" else 0) for f in field_names(Trajectory)})
 
 
