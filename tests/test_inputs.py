@@ -155,3 +155,23 @@ def test_stop_estimate_of_a_history_is_longer_and_batches():
                                                                     [0.0, 500.0]])), 0.0)
     est = stop_time_estimates(PARAMS, batch)
     assert est.shape == (2,) and est[1] > est[0]
+
+
+@pytest.mark.parametrize("tool", ["sweep", "sensitivity", "tornado_table"])
+@pytest.mark.parametrize("kind", ["profile", "anti_lock"])
+def test_constant_input_tools_refuse_histories_and_abs_by_name(tool, kind):
+    """Sweeps, sensitivities and the tornado table take constant inputs without ABS: a
+    Profile or anti_lock=True is refused before anything runs, naming the tool and what
+    to use instead."""
+    if kind == "profile":
+        man = tj.Maneuver(20.0, -1.5, tj.Profile([0.0, 1.0], [700.0, 300.0]), 450.0)
+    else:
+        man = tj.Maneuver(20.0, -1.5, 700.0, 450.0, anti_lock=True)
+    call = {
+        "sweep": lambda: tj.sweep(tj.default_params(), man),
+        "sensitivity": lambda: tj.sensitivity(tj.default_params(), man, wrt=("v0",),
+                                              outputs=("stopping_distance",)),
+        "tornado_table": lambda: tj.tornado_table(tj.default_params(), man),
+    }[tool]
+    with pytest.raises(ValueError, match=f"{tool} takes constant inputs without ABS.*jax.vmap"):
+        call()

@@ -243,7 +243,7 @@ def calibrate(
             )
         if t.sigma is not None and not (t.sigma > 0):
             raise ValueError(f"Target {t.label or t.output}: sigma must be positive, got {t.sigma}")
-        check_maneuver(t.maneuver)
+        check_maneuver(t.maneuver, constant_for="calibrate")
     check_dt(dt)
     if not (isinstance(max_iter, (int, np.integer)) and 1 <= max_iter <= 1000):
         raise ValueError(f"max_iter must be an integer in 1..1000, got {max_iter!r}")

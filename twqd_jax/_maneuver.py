@@ -101,16 +101,28 @@ REFERENCE_MANEUVER = {name: info.reference for name, info in MANEUVER_TABLE.item
 """The paper's reference case: 20 m/s, −1.5 rad, 700 / 450 N m, 0.15 s ramp."""
 
 
-def check_maneuver(maneuver) -> None:
+def check_maneuver(maneuver, *, constant_for=None) -> None:
     """Raise ``ValueError`` naming the field if a concrete manoeuvre value is out of range
     (:data:`MANEUVER_TABLE`) or not finite, a :class:`~twqd_jax.Profile` is malformed
     (times finite, ≥ 0 s, strictly increasing; values finite and in the field's range) or
     given for a field that takes none, or ``anti_lock`` is not a bool; traced values are
-    left to the run's status."""
+    left to the run's status.
+
+    ``constant_for``: the name of a tool that takes constant inputs without ABS only
+    (sweeps, sensitivities, calibration: their designs and derivatives are per field
+    value); a :class:`~twqd_jax.Profile` or ``anti_lock=True`` is then refused, naming
+    the tool and what to use instead (``jax.vmap`` of :func:`~twqd_jax.simulate`)."""
     if not isinstance(maneuver, Maneuver):
         raise ValueError(f"maneuver must be a twqd_jax.Maneuver, got {type(maneuver).__name__}")
     if not isinstance(maneuver.anti_lock, (bool, np.bool_)):
         raise ValueError(f"maneuver.anti_lock must be True or False, got {maneuver.anti_lock!r}")
+    if constant_for is not None:
+        given = [n for n in PROFILE_FIELDS if isinstance(getattr(maneuver, n), Profile)]
+        if given or maneuver.anti_lock:
+            what = (f"a Profile for {', '.join(given)}" if given else "anti_lock=True")
+            raise ValueError(f"{constant_for} takes constant inputs without ABS; got {what} "
+                             f"(simulate such manoeuvres with twqd_jax.simulate, batched "
+                             f"with jax.vmap)")  # fmt: skip
     for name, info in MANEUVER_TABLE.items():
         x = getattr(maneuver, name)
         if isinstance(x, Profile):

@@ -177,7 +177,7 @@ def sensitivity(
         >>> t.derivative("stopping_distance", "v0") > 0
         True
     """
-    check_maneuver(maneuver)
+    check_maneuver(maneuver, constant_for="sensitivity")
     check_dt(dt)
     if any(np.ndim(getattr(maneuver, f)) for f in MANEUVER_FIELDS):
         raise ValueError("sensitivity takes one manoeuvre (scalar fields); use sweep for batches")
@@ -288,7 +288,7 @@ def tornado_table(
     """
     from ._sweep import sweep
 
-    check_maneuver(maneuver)
+    check_maneuver(maneuver, constant_for="tornado_table")
     wrt, outputs = tuple(wrt), tuple(outputs)
     if not wrt:
         raise ValueError("wrt must name at least one input")

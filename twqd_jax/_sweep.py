@@ -434,7 +434,7 @@ def sweep(
     t_start = time.perf_counter()
     if not isinstance(maneuvers, Maneuver):
         raise ValueError(f"maneuvers must be a twqd_jax.Maneuver, got {type(maneuvers).__name__}")
-    check_maneuver(maneuvers)
+    check_maneuver(maneuvers, constant_for="sweep")
     check_dt(dt)
     if outputs is None:
         outputs = SUMMARY_FIELDS
