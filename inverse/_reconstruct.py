@@ -24,6 +24,7 @@ from ._diagnostics import ar1_estimate, misfit, significant_rho
 from ._loss import DEFAULT_FLOOR, DEFAULT_REL, whiten
 from ._observations import DEFAULT_DT
 from ._priors import IMPACT_SPEED
+from ._histories import check_profiles, fit_histories, merge
 from ._profile import profile_interval, profile_v0
 from ._problem import DEFAULT_UNKNOWNS, FRICTION_SCALE, NOISE, Problem, _assemble, dtheta_dz, \
     sigmoid_np, theta_from_z, z_from_theta
@@ -165,7 +166,8 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
                 relative=False, n_starts=8, seed=0, dt=DEFAULT_DT, max_iter=MAX_ITER,
                 rel=DEFAULT_REL, floor=DEFAULT_FLOOR, duration=None, pad_to=None,
                 priors=None, default_priors=True, end="rest", impact_at=None,
-                impact_speed=None, profile=True, progress=None) -> Reconstruction:  # fmt: skip
+                impact_speed=None, profile=True, progress=None, profiles=None,
+                smoothness=None) -> Reconstruction:  # fmt: skip
     """Reconstruct the manoeuvre (speed, braking, ...) that laid the observed marks.
 
     Args:
@@ -213,6 +215,20 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
             ``False``: the best fit and its Laplace interval (faster; too narrow where
             the misfit along the mark-length valley is flat).
         progress: optional callable taking one string per stage (the CLI prints them).
+        profiles: dict input name → knot count (2–32): ``brake_torque_front``,
+            ``brake_torque_rear`` [N m per wheel] or ``steering_wheel_angle`` [rad].
+            After the constant-input fit, the history of each named input on that many
+            knots evenly spaced over the fitted braking time is estimated together with
+            v0 and the other unknowns (:mod:`inverse._histories`: L-BFGS on reverse-mode
+            gradients, a second-difference smoothness prior); ``rec.profiles`` holds the
+            recovered :class:`twqd_jax.Profile` and ``rec.profiles_std`` each knot's std.
+        smoothness: weight λ ≥ 0 of the smoothness prior (dimensionless; default chosen
+            by generalised cross-validation). Only with ``profiles``.
+
+    ``known={"anti_lock": True}`` reconstructs a stop with anti-lock brakes (the
+    manoeuvre's ``anti_lock`` switch, docs/model.md §4.11): the torques are then the
+    demanded ones. The profile likelihood of v0 is not run for it (its refits build
+    their own problems without the switch): v0's interval is the Laplace one.
 
     Returns:
         :class:`Reconstruction`: ``unknowns`` lists every fitted name, nuisances and (at
@@ -232,6 +248,17 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     """
     say = progress or (lambda msg: None)
     t_start = time.perf_counter()
+    if profiles is not None:
+        profiles = check_profiles(profiles, smoothness)
+    elif smoothness is not None:
+        raise ValueError("smoothness is the weight of the history fit's prior: it needs profiles=")
+    known = dict(known or {})
+    anti_lock = known.pop("anti_lock", False)
+    if not isinstance(anti_lock, (bool, np.bool_)):
+        raise ValueError(f"known['anti_lock'] must be True or False, got {anti_lock!r}")
+    anti_lock = bool(anti_lock)
+    if anti_lock:
+        profile = False
     if not (isinstance(n_starts, (int, np.integer)) and 1 <= n_starts <= 64):
         raise ValueError(f"n_starts must be an integer in 1..64, got {n_starts!r}")
     if not (isinstance(max_iter, (int, np.integer)) and 1 <= max_iter <= 1000):
@@ -240,7 +267,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
                  rel=rel, floor=floor, pad_to=pad_to, priors=priors,
                  default_priors=default_priors, end=end, impact_at=impact_at,
                  impact_speed=impact_speed)  # fmt: skip
-    prob = Problem(obs, params, duration=duration, **setup)
+    prob = _problem(anti_lock, obs, params, duration=duration, **setup)
     names, p = prob.names, len(prob.names)
     where = (f"marks end at an impact {prob.impact_at:.2f} m from the braking onset"
              + (f" ({prob.n_dropped} readings past it not compared)" if prob.n_dropped else "")
@@ -260,7 +287,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         params_a = _params_at_means(prob)
     else:
         params_a = params
-    prob_a = Problem(obs, params_a, duration=duration, **setup_a) if nuis else prob
+    prob_a = _problem(anti_lock, obs, params_a, duration=duration, **setup_a) if nuis else prob
     theta0 = problem_starts(prob_a, int(n_starts), int(seed))
     say(
         f"fitting {', '.join(prob_a.names)} from {n_starts} starts "
@@ -272,7 +299,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     for _ in range(3):
         if not _short(prob_a, out, best_start(out)) or prob_a.duration >= MAX_HORIZON:
             break
-        prob_a = Problem(obs, params_a, duration=2.0 * prob_a.duration, **setup_a)
+        prob_a = _problem(anti_lock, obs, params_a, duration=2.0 * prob_a.duration, **setup_a)
         say(f"the fitted vehicle had not stopped: refitting with a {prob_a.duration:g} s horizon")
         out = solve(prob_a, theta0, max_iter=max_iter)
     out_a = out
@@ -291,7 +318,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     s2_used, rho_used = 1.0, 0.0
     if nuis:
         if prob_a.duration != prob.duration:
-            prob = Problem(obs, params, duration=prob_a.duration, **setup)
+            prob = _problem(anti_lock, obs, params, duration=prob_a.duration, **setup)
         s2_used, rho_used, _, _ = _noise(prob_a, out, best_start(out), len(prob_a.names))
         th = out["theta"][best_start(out)]
         theta_b = np.array([th[prob_a.names.index(n)] if n in prob_a.names else
@@ -494,7 +521,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         at_bound=at_bound, warnings=warnings, notes=notes, solver_time_s=t_solve,
         wall_time_s=time.perf_counter() - t_start,
     )  # fmt: skip
-    return Reconstruction(
+    rec = Reconstruction(
         estimate=estimate, unknowns=tuple(reported), values=values, std=std, ci95=ci95,
         covariance=cov_rep, correlation=corr,
         identifiability=ident, loss=float(out["loss"][best]),
@@ -504,6 +531,24 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         starts=starts, relative=prob.relative, observation=prob.obs, params=fitted_params,
         uncertainty=unc, info=info, budget=budget,
     )  # fmt: skip
+    if anti_lock:
+        info["anti_lock"] = True
+    if profiles:
+        fit = fit_histories(rec, obs, params, profiles, smoothness, prob=prob,
+                            data=prob.with_noise(s2, rho), progress=say)  # fmt: skip
+        rec = merge(rec, fit)
+        rec.info["wall_time_s"] = time.perf_counter() - t_start
+    return rec
+
+
+def _problem(anti_lock, obs, params, **kw):
+    """:class:`Problem` with the manoeuvre's ``anti_lock`` switch set (a static field of
+    the known manoeuvre: it selects the compiled ABS step)."""
+    prob = Problem(obs, params, **kw)
+    if anti_lock:
+        prob.base = prob.base.replace(anti_lock=True)
+        prob.data["base"] = prob.data["base"].replace(anti_lock=True)
+    return prob
 
 
 __all__ = ["reconstruct"]

@@ -83,6 +83,12 @@ class Reconstruction:
             ``priors`` (list of dicts), ``at_bound``, ``warnings``, ``notes``).
         budget: dict unknown → {source: share of its variance}: ``"measurement noise"``
             and ``"prior <name>"`` for each prior (shares sum to 1).
+        profiles: dict input name → the recovered :class:`twqd_jax.Profile` (knot times
+            [s] from the braking onset, values in the input's unit: N m per wheel, rad of
+            steering wheel) when ``reconstruct(profiles=...)`` was asked for them; empty
+            otherwise.
+        profiles_std: dict input name → (k,) standard deviation of each knot value (the
+            Laplace approximation with the smoothness prior), same units.
 
     Values are in SI units: ``impact_speed`` m/s, mass kg, the wear coefficient in
     kg/(s·W^b), ``unit_of`` gives each.
@@ -112,6 +118,8 @@ class Reconstruction:
     uncertainty: tj.Uncertainty
     info: dict
     budget: dict = dataclasses.field(default_factory=dict)
+    profiles: dict = dataclasses.field(default_factory=dict)
+    profiles_std: dict = dataclasses.field(default_factory=dict)
 
     @property
     def warnings(self) -> list:
@@ -147,7 +155,7 @@ class Reconstruction:
         obs = self.observation
         estimate = {k: float(getattr(self.estimate, k)) for k in tj.MANEUVER_FIELDS}
         estimate[FRICTION_SCALE] = float(self.values[FRICTION_SCALE])
-        return dict(
+        out = dict(
             unknowns=unknowns,
             estimate=estimate,
             covariance=_nums(self.covariance),
@@ -189,6 +197,14 @@ class Reconstruction:
             units=dict({n: unit_of(n) for n in self.unknowns},
                        deposit="kg/m (or the file's unit in relative mode)"),
         )
+        if self.profiles:  # (only a history fit has them: other records are unchanged)
+            out["profiles"] = {
+                n: dict(times=_nums(p.times), values=_nums(p.values),
+                        std=_nums(self.profiles_std.get(n, np.full(np.shape(p.values), np.nan))),
+                        unit=unit_of(n), times_unit="s")
+                for n, p in self.profiles.items()
+            }  # fmt: skip
+        return out
 
     def to_json(self, path) -> None:
         """Write :meth:`to_dict` as JSON to ``path`` (``inf``/``nan`` written as null)."""

@@ -1,0 +1,501 @@
+"""Input histories from the marks: brake and steering profiles on knots (docs/model.md §8).
+
+:func:`fit_histories` starts from the constant-input fit of :func:`inverse.reconstruct`
+and replaces each named input by a :class:`twqd_jax.Profile` on ``k`` knots evenly spaced
+over the fitted braking time (from the onset to the stop, or to the impact). The
+unknowns are v0, the knot values and the other unknowns of the constant fit (nuisances
+included), in the bounded reparametrisation of :mod:`inverse._problem`; the objective is
+
+    L(x) = ½‖r(x)‖² + ½ λ Σ_inputs ‖D₂ v / s‖²,
+
+r the weighted residuals of the constant fit (readings at its noise level and AR(1)
+correlation, the prior rows, the impact-speed row), D₂ the second differences of an
+input's knot values v, s the width of that input's bounds (so λ is dimensionless).
+
+Optimiser. Many unknowns and one scalar loss: optax's L-BFGS with its zoom line search
+on reverse-mode gradients through the engine's checkpointed time loop
+(:func:`twqd_jax.run_steps` with ``reverse=True``), a Python loop around one jitted
+update (the update compiles once, in ~the time of one gradient; measured against
+``lax.while_loop`` over the updates it compiles faster and is as fast per step).
+
+λ. Unless given (``smoothness=``), generalised cross-validation on the problem linearised
+at the warm start: GCV(λ) = m‖r_λ‖² / (m − tr A_λ)², r_λ the linearised data residuals
+after the regularised Gauss–Newton step and A_λ its influence matrix, over a grid of
+λ = 10⁻²…10⁶; it is re-evaluated at the optimum (and the fit redone once if the choice
+moved).
+
+Uncertainty. Laplace at the optimum: the forward-mode Jacobian of the residuals stacked
+with the √λ D₂/s rows (the smoothness prior) gives the Gauss–Newton covariance; each
+knot's identifiability is the data's share of its posterior variance (the variance
+budget of :func:`inverse.reconstruct`: near 1 the marks determine that knot, near 0 the
+smoothness prior does).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+import twqd_jax as tj
+
+from twqd_jax._inputs import PROFILE_FIELDS
+
+from ._loss import HELD, weighted_residuals, whiten
+from ._observations import cell_means
+from ._problem import DEFAULT_BOUNDS, _assemble
+
+PROFILE_NAMES = PROFILE_FIELDS  # the inputs that take a history
+KNOTS_MIN, KNOTS_MAX = 2, 32
+LAMBDA_GRID = tuple(10.0 ** e for e in range(-2, 7))  # GCV grid of the smoothness weight
+MAX_ITER = 150  # L-BFGS iterations, at most
+GTOL = 1e-5  # stop when the gradient's norm (in z) falls below this × (1 + |L|)
+FTOL = 1e-10  # ... or the relative change of the loss over 5 iterations below this
+Z95 = 1.959963984540054
+
+
+def check_profiles(profiles, smoothness=None) -> dict:
+    """The ``profiles`` argument as {name: knot count} (brake or steering fields, 2–32
+    knots each) and a checked ``smoothness`` (None or a finite λ ≥ 0)."""
+    if not isinstance(profiles, dict) or not profiles:
+        raise ValueError(f"profiles must be a non-empty dict name -> knot count, got {profiles!r}")
+    out = {}
+    for name, k in profiles.items():
+        if name not in PROFILE_NAMES:
+            raise ValueError(f"profiles: {name!r} is not one of {', '.join(PROFILE_NAMES)} "
+                             f"(the inputs that take a history)")  # fmt: skip
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not (
+                KNOTS_MIN <= int(k) <= KNOTS_MAX):
+            raise ValueError(f"profiles[{name!r}] must be a knot count in {KNOTS_MIN}..{KNOTS_MAX}, "
+                             f"got {k!r}")  # fmt: skip
+        out[name] = int(k)
+    if smoothness is not None:
+        s = float(smoothness)
+        if not (math.isfinite(s) and s >= 0.0):
+            raise ValueError(f"smoothness must be a finite weight >= 0 (dimensionless), got "
+                             f"{smoothness!r}")  # fmt: skip
+    return out
+
+
+def second_difference(k: int) -> np.ndarray:
+    """(k − 2, k) second-difference matrix D₂ (rows v[i] − 2 v[i+1] + v[i+2]); empty for
+    k = 2 (a straight line is not penalised)."""
+    D = np.zeros((max(k - 2, 0), k))
+    for i in range(k - 2):
+        D[i, i:i + 3] = (1.0, -2.0, 1.0)
+    return D
+
+
+def smoothness_rows(sizes, scales) -> np.ndarray:
+    """Block-diagonal D₂/s over the knot vectors (rows × total knots)."""
+    blocks = [second_difference(k) / s for k, s in zip(sizes, scales)]
+    n = sum(sizes)
+    rows = sum(b.shape[0] for b in blocks)
+    out = np.zeros((rows, n))
+    r = c = 0
+    for b, k in zip(blocks, sizes):
+        out[r:r + b.shape[0], c:c + k] = b
+        r, c = r + b.shape[0], c + k
+    return out
+
+
+def simulate_marks_rev(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, impact_at=None,
+                       seen=None, anchor=0.0, checkpoint="nested"):  # fmt: skip
+    """:func:`inverse._loss.simulate_marks` on the reverse-mode loop of
+    :func:`twqd_jax.run_steps` (``reverse=True``: blocks of 50 steps, skipped once the
+    vehicle is frozen; ``checkpoint`` as there), so ``jax.grad`` passes. Returns
+    (f (M,) cell means [kg/m], dict gate, path_end (4,) [m], speed_end [m/s])."""
+    step = tj.model_step(maneuver, params, table, stage_loop=True, hold=HELD)
+    stop_when = None
+    if impact_at is not None:
+        model = step
+
+        def passed(state):
+            return jnp.max(jnp.where(seen > 0, state.path, 0.0)) >= impact_at
+
+        def step(state, t, dt):
+            new, aux = model(state, t, dt)
+            hit = passed(state)
+            return jax.tree_util.tree_map(lambda a, b: jnp.where(hit, a, b), state, new), aux
+
+        stop_when = passed
+    final, _, (path, dep), _ = tj.run_steps(
+        step, tj.initial_state(params, maneuver.v0), n_steps, dt, moving=tj.still_moving,
+        record=lambda state, aux: (state.path, aux["deposit"]),
+        tail=lambda state: (state.path, jnp.zeros_like(state.path)),
+        stop_when=stop_when, reverse=True, checkpoint=checkpoint,
+        anchor=tj.carry_anchor(maneuver, table) + anchor,
+    )  # fmt: skip
+    f = cell_means(path, dep, wheel, lo, hi)
+    speed = jnp.sqrt(final.u**2 + final.v**2 + 1e-12)
+    return f, dict(gate=final.gate, path_end=final.path, speed_end=speed)
+
+
+def _theta(x, lo, hi):
+    return lo + (hi - lo) * jax.nn.sigmoid(x)
+
+
+@jax.jit
+def _residuals(x, c):
+    """All residual rows at solver coordinates x: the readings (M, padded), the priors,
+    the impact-speed row; and (k, f, r0) diagnostics. ``c`` holds the arrays and the
+    static layout (:class:`HistoryProblem`)."""
+    d, st = c["data"], c["static"]
+    other, hist, sizes, n_steps, impact, prior_idx = st.value
+    th = _theta(x, c["lo"], c["hi"])
+    p_o = len(other)
+    th_o, th_k = th[:p_o], th[p_o:]
+    man, p, table, anchor = _assemble(th_o, other, d)
+    fields, j = {}, 0
+    for n, k in zip(hist, sizes):
+        fields[n] = tj.Profile(c["times"][n], th_k[j:j + k])
+        j += k
+    man = man.replace(**fields)
+    f, info = simulate_marks_rev(
+        p, man, table, d["wheel"], d["lo"], d["hi"], dt=d["dt"], n_steps=n_steps,
+        impact_at=d["impact_at"] if impact else None, seen=d["seen"], anchor=anchor,
+    )  # fmt: skip
+    r0, k = weighted_residuals(f, d["y"], d["sigma"], d["mask"], use_sigma=d["use_sigma"],
+                               relative=d["relative"], rel=d["rel"], floor=d["floor"])  # fmt: skip
+    r = d["w_data"] * whiten(r0, d["prev"], d["has_prev"], d["rho"])
+    thp = th_o[np.asarray(prior_idx, int)]
+    t_th = jnp.where(d["prior_log"], jnp.log(jnp.maximum(thp, 1e-300)), thp)
+    r_prior = (t_th - d["prior_center"]) / d["prior_scale"]
+    r_imp = d["w_imp"] * (info["speed_end"] - d["imp_mean"]) / d["imp_sd"]
+    return jnp.concatenate([r, r_prior, r_imp[None]]), (k, f, r0)
+
+
+def _loss(x, lam, c):
+    r, _ = _residuals(x, c)
+    s = c["D"] @ _theta(x, c["lo"], c["hi"])[len(c["static"].value[0]):]
+    return 0.5 * jnp.dot(r, r) + 0.5 * lam * jnp.dot(s, s)
+
+
+_OPT = optax.lbfgs()  # its default line search is optax.scale_by_zoom_linesearch
+
+
+@jax.jit
+def _lbfgs_step(x, state, lam, c):
+    """One optax L-BFGS update (value and gradient reused from the line search's state)."""
+    fun = lambda z: _loss(z, lam, c)  # noqa: E731
+    value, grad = optax.value_and_grad_from_state(fun)(x, state=state)
+    upd, state = _OPT.update(grad, state, x, value=value, grad=grad, value_fn=fun)
+    return optax.apply_updates(x, upd), state, value, grad
+
+
+@jax.jit
+def _jac(x, c):
+    """Forward-mode Jacobian of every residual row in x, and the residuals."""
+    J = jax.jacfwd(lambda z: _residuals(z, c)[0])(x)
+    r, aux = _residuals(x, c)
+    return J, r, aux
+
+
+@jax.tree_util.register_static
+class _Static:
+    """Hashable static layout carried inside the jitted functions' pytree argument."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def __hash__(self):
+        return hash(self.value)
+
+    def __eq__(self, other):
+        return isinstance(other, _Static) and self.value == other.value
+
+
+class HistoryProblem:
+    """The history fit's layout: x = (z of the constant fit's unknowns that are not
+    histories, z of every knot), θ = lo + (hi − lo)·σ(z) in physical units."""
+
+    def __init__(self, prob, data, profiles, times, bounds_k, scales):
+        self.prob, self.data = prob, data
+        self.hist = tuple(profiles)
+        self.sizes = tuple(profiles[n] for n in self.hist)
+        self.other = tuple(n for n in prob.names if n not in self.hist)
+        idx = [prob.names.index(n) for n in self.other]
+        lo_k = np.concatenate([np.full(k, bounds_k[n][0]) for n, k in zip(self.hist, self.sizes)])
+        hi_k = np.concatenate([np.full(k, bounds_k[n][1]) for n, k in zip(self.hist, self.sizes)])
+        self.lo = np.concatenate([prob.bounds[idx, 0], lo_k])
+        self.hi = np.concatenate([prob.bounds[idx, 1], hi_k])
+        self.p_o = len(self.other)
+        self.D = smoothness_rows(self.sizes, [float(scales[n]) for n in self.hist])
+        self.names = self.other + tuple(f"{n}[{i}]" for n, k in zip(self.hist, self.sizes)
+                                        for i in range(k))  # fmt: skip
+        prior_idx = tuple(self.other.index(pr.name) for pr in prob.priors)
+        static = _Static((self.other, self.hist, self.sizes, int(prob.n_steps),
+                          bool(prob.impact), prior_idx))  # fmt: skip
+        self.c = dict(data=data, static=static, lo=jnp.asarray(self.lo), hi=jnp.asarray(self.hi),
+                      times={n: jnp.asarray(times[n], jnp.float64) for n in self.hist},
+                      D=jnp.asarray(self.D))  # fmt: skip
+
+    def theta(self, x):
+        return np.asarray(_theta(jnp.asarray(x), self.c["lo"], self.c["hi"]))
+
+
+def _lbfgs(hp, x0, lam, max_iter, say):
+    """Minimise the history loss at weight ``lam`` from x0 with optax L-BFGS."""
+    x = jnp.asarray(x0)
+    state = _OPT.init(x)
+    lam = jnp.asarray(float(lam))
+    hist = []
+    it = 0
+    converged = False
+    for it in range(1, max_iter + 1):
+        x_new, state_new, value, grad = _lbfgs_step(x, state, lam, hp.c)
+        value, gnorm = float(value), float(jnp.linalg.norm(grad))
+        if not (math.isfinite(value) and bool(jnp.all(jnp.isfinite(x_new)))):
+            break  # keep the last finite point
+        x, state = x_new, state_new
+        hist.append(value)
+        if gnorm < GTOL * (1.0 + abs(value)):
+            converged = True
+            break
+        if len(hist) > 5 and abs(hist[-6] - hist[-1]) <= FTOL * (1.0 + abs(hist[-1])):
+            converged = True
+            break
+    loss = float(_loss(x, lam, hp.c))
+    return np.asarray(x), dict(iterations=it, converged=converged, loss=loss)
+
+
+def _jacobian(hp, x):
+    """(rows, p) Jacobian of all residual rows in x (forward mode) and the residuals."""
+    J, r, aux = _jac(jnp.asarray(x), hp.c)
+    return np.asarray(J), np.asarray(r), aux
+
+
+def _knot_times(t_end, k):
+    return np.linspace(0.0, t_end, k)
+
+
+def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
+                  max_iter=MAX_ITER, progress=None) -> dict:  # fmt: skip
+    """Histories of the named inputs on knots, with v0 and the other unknowns.
+
+    Args:
+        rec0: the constant-input :class:`~inverse.Reconstruction` (the warm start).
+        obs, params: as :func:`inverse.reconstruct` (kept for the record).
+        profiles: dict name → knot count (``brake_torque_front``, ``brake_torque_rear``
+            [N m per wheel], ``steering_wheel_angle`` [rad]; 2–32 knots).
+        smoothness: λ of the second-difference prior (dimensionless, ≥ 0), or None to
+            choose it by generalised cross-validation.
+        prob: the :class:`~inverse.Problem` of the constant fit.  data: its data arrays
+            at the fitted noise level (:meth:`Problem.with_noise`).
+        max_iter: L-BFGS iterations per fit.
+        progress: optional callable taking one string per stage.
+
+    Returns:
+        dict: ``profiles`` {name: :class:`twqd_jax.Profile`} (times [s], values in the
+        field's unit), ``profiles_std`` {name: (k,) std per knot}, ``values``/``std``/
+        ``ci95`` of the other unknowns (names ``other``), their ``covariance``, ``info``
+        (λ and how it was chosen, the GCV scores, per-knot identifiability, iterations,
+        timings, the stop time the knots span).
+    """
+    say = progress or (lambda msg: None)
+    del obs, params  # (the problem holds them)
+    t0 = time.perf_counter()
+    profiles = check_profiles(profiles, smoothness)
+    hist = tuple(profiles)
+    dt = prob.dt
+    # the braking time: from the onset to the stop (or impact) of the constant fit
+    t_end = float(rec0.info["steps_integrated"]) * dt
+    t_end = min(max(t_end, 10 * dt), prob.duration)
+    times = {n: _knot_times(t_end, k) for n, k in profiles.items()}
+    bounds_k, scales, start_k = {}, {}, {}
+    for n in hist:
+        if n in prob.names:
+            lo, hi = prob.bounds[prob.names.index(n)]
+            v = rec0.values[n]
+        else:
+            lo, hi = DEFAULT_BOUNDS[n]
+            v = float(getattr(prob.base, n))
+        bounds_k[n] = (float(lo), float(hi))
+        scales[n] = float(hi - lo)
+        start_k[n] = np.full(profiles[n], float(v))
+    hp = HistoryProblem(prob, data, profiles, times, bounds_k, scales)
+    th0 = np.concatenate([np.array([rec0.values[n] for n in hp.other], float)]
+                         + [start_k[n] for n in hist])  # fmt: skip
+    x_range = np.clip((th0 - hp.lo) / (hp.hi - hp.lo), 1e-4, 1 - 1e-4)
+    x0 = np.log(x_range) - np.log1p(-x_range)
+    m = prob.m
+    p = x0.size
+    D = hp.D
+    P_full = np.zeros((p, p))
+    P_full[hp.p_o:, hp.p_o:] = D.T @ D
+
+    def linear(x):
+        """Jacobian in physical units and residual groups at x."""
+        J, r, aux = _jacobian(hp, x)
+        sig = 1.0 / (1.0 + np.exp(-np.asarray(x)))
+        dth = np.maximum((hp.hi - hp.lo) * sig * (1.0 - sig), 1e-300)
+        Jp = J / dth[None, :]
+        M = int(data["y"].shape[0])
+        Jd, rd = Jp[:m], r[:m]
+        Jpr, rpr = Jp[M:], r[M:]
+        return Jd, rd, Jpr, rpr, aux
+
+    def choose(x):
+        Jd, rd, Jpr, rpr, _ = linear(x)
+        # fold the prior rows' and the smoothness gradient into a data-like constant: the
+        # GN step of the full linearised objective, scored on the data rows
+        v = hp.theta(x)
+        H_p = Jpr.T @ Jpr
+        scores = []
+        dofs = []
+        for lam in LAMBDA_GRID:
+            A = Jd.T @ Jd + H_p + lam * P_full
+            g = Jd.T @ rd + Jpr.T @ rpr + lam * P_full @ v
+            Ainv = np.linalg.pinv(A)
+            step = -Ainv @ g
+            r_new = rd + Jd @ step
+            tr = float(np.trace(Jd @ Ainv @ Jd.T))
+            dofs.append(tr)
+            scores.append(m * float(r_new @ r_new) / max(m - tr, 1e-9) ** 2)
+        scores = np.array(scores)
+        j = int(np.nanargmin(scores)) if np.any(np.isfinite(scores)) else len(LAMBDA_GRID) // 2
+        return float(LAMBDA_GRID[j]), scores, np.array(dofs)
+
+    if smoothness is None:
+        lam, scores0, dofs0 = choose(x0)
+        how = "generalised cross-validation at the warm start"
+        say(f"history fit: smoothness λ = {lam:g} by GCV over {len(LAMBDA_GRID)} values")
+    else:
+        lam, scores0, dofs0 = float(smoothness), None, None
+        how = "given"
+    t_setup = time.perf_counter() - t0
+    say(f"history fit: {', '.join(f'{n} on {k} knots' for n, k in profiles.items())} over "
+        f"0–{t_end:.2f} s, L-BFGS on reverse-mode gradients (the first call compiles)")
+    x, opt_info = _lbfgs(hp, x0, lam, max_iter, say)
+    n_fits = 1
+    scores1 = None
+    if smoothness is None:
+        lam1, scores1, _ = choose(x)
+        if lam1 != lam:
+            say(f"history fit: GCV at the optimum moved λ to {lam1:g}: refitting")
+            lam = lam1
+            x, opt_info = _lbfgs(hp, x, lam, max_iter, say)
+            n_fits += 1
+            how = "generalised cross-validation, re-evaluated at the optimum"
+    t_fit = time.perf_counter() - t0 - t_setup
+    say(f"history fit: {opt_info['iterations']} iterations, loss {opt_info['loss']:.6g}, "
+        f"{t_fit:.1f} s")
+    # Laplace at the optimum: data and prior rows, and the smoothness rows √λ D₂/s
+    Jd, rd, Jpr, rpr, aux = linear(x)
+    th = hp.theta(x)
+    S = np.zeros((D.shape[0], p))
+    S[:, hp.p_o:] = math.sqrt(lam) * D
+    s_res = S @ th
+    J_all = np.concatenate([Jd, Jpr, S])
+    r_all = np.concatenate([rd, rpr, s_res])
+    unc = tj.gauss_newton_uncertainty(J_all, r_all, list(hp.names), th, residual_variance=1.0)
+    C = np.asarray(unc.covariance)
+    sd = np.sqrt(np.maximum(np.diag(C), 0.0))
+    # data's share of each unknown's posterior variance (C H_data C)_jj / C_jj
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.diag(C @ (Jd.T @ Jd) @ C) / np.diag(C)
+    z95 = Z95
+    sig = 1.0 / (1.0 + np.exp(-x))
+    dth = np.maximum((hp.hi - hp.lo) * sig * (1.0 - sig), 1e-300)
+    sd_z = sd / dth
+    ci = np.stack([hp.lo + (hp.hi - hp.lo) / (1 + np.exp(-(x - z95 * sd_z))),
+                   hp.lo + (hp.hi - hp.lo) / (1 + np.exp(-(x + z95 * sd_z)))], 1)  # fmt: skip
+    out_profiles, out_std, ident = {}, {}, {}
+    c = hp.p_o
+    for n, k in zip(hist, hp.sizes):
+        out_profiles[n] = tj.Profile(times[n].copy(), th[c:c + k].copy())
+        out_std[n] = sd[c:c + k].copy()
+        ident[n] = dict(data_share=share[c:c + k].tolist(),
+                        determined=[bool(s_ > 0.5) for s_ in share[c:c + k]],
+                        ci95=ci[c:c + k].tolist())  # fmt: skip
+        c += k
+    k_scale, f, r0 = aux
+    info = dict(
+        smoothness=lam, smoothness_choice=how, lambda_grid=list(LAMBDA_GRID),
+        gcv_start=None if scores0 is None else scores0.tolist(),
+        gcv_dof_start=None if dofs0 is None else dofs0.tolist(),
+        gcv_optimum=None if scores1 is None else scores1.tolist(),
+        knot_times_end_s=t_end, optimizer="optax.lbfgs (zoom line search)",
+        iterations=opt_info["iterations"], converged=opt_info["converged"],
+        loss=opt_info["loss"], fits=n_fits, data_loss=0.5 * float(rd @ rd),
+        setup_time_s=t_setup, fit_time_s=t_fit, wall_time_s=time.perf_counter() - t0,
+        profiles_identifiability=ident,
+        constant_fit={n: dict(value=float(rec0.values[n]),
+                              std=float(rec0.std[rec0.unknowns.index(n)]),
+                              ci95=[float(a) for a in rec0.ci95[rec0.unknowns.index(n)]])
+                      for n in rec0.unknowns},
+    )  # fmt: skip
+    po = hp.p_o
+    return dict(
+        profiles=out_profiles, profiles_std=out_std, other=hp.other,
+        values=dict(zip(hp.other, th[:po].tolist())), std=sd[:po], ci95=ci[:po],
+        covariance=C[:po, :po], uncertainty=unc, residuals=rd, predicted=np.asarray(k_scale) * np.asarray(f)[:m],
+        r_data=np.asarray(r0)[:m], info=info,
+    )  # fmt: skip
+
+
+
+
+def merge(rec0, fit) -> object:
+    """The :class:`~inverse.Reconstruction` of a history fit: ``rec0`` (the constant-input
+    fit) with v0 and the other non-history unknowns, their std, intervals and covariance,
+    the residuals, prediction and loss from the history fit, and ``profiles``,
+    ``profiles_std`` and ``info["histories"]`` added. The entries of the history inputs
+    under ``values``/``std`` (and ``estimate``) stay those of the constant fit, their
+    cross-covariances with the other unknowns set to zero: the histories themselves are in
+    ``profiles``."""
+    import dataclasses
+
+    names = list(rec0.unknowns)
+    values = dict(rec0.values)
+    std = np.array(rec0.std, float)
+    ci95 = np.array(rec0.ci95, float)
+    cov = np.array(rec0.covariance, float)
+    idx = [names.index(n) for n in fit["other"]]
+    for j, n in zip(idx, fit["other"]):
+        values[n] = float(fit["values"][n])
+    std[idx] = fit["std"]
+    ci95[idx] = fit["ci95"]
+    hist = [names.index(n) for n in fit["profiles"] if n in names]
+    keep = np.diag(cov).copy()
+    for j in hist:
+        cov[j, :] = 0.0
+        cov[:, j] = 0.0
+        cov[j, j] = keep[j]
+    cov[np.ix_(idx, idx)] = fit["covariance"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(std, std)
+    fields = {n: values[n] for n in fit["other"] if n in tj.MANEUVER_TABLE}
+    estimate = rec0.estimate.replace(**fields) if fields else rec0.estimate
+    info = dict(rec0.info)
+    hinfo = dict(fit["info"])
+    info["histories"] = hinfo
+    info["profiles_identifiability"] = hinfo["profiles_identifiability"]
+    notes = list(info.get("notes", []))
+    lam = hinfo["smoothness"]
+    notes.append(
+        f"input histories ({', '.join(f'{n}: {len(p.times)} knots' for n, p in fit['profiles'].items())}) "
+        f"fitted with v0 and the other unknowns (L-BFGS, smoothness λ = {lam:g}, "
+        f"{hinfo['smoothness_choice']}); v0 = {values.get('v0', float('nan')):.2f} m/s against "
+        f"{hinfo['constant_fit'].get('v0', {}).get('value', float('nan')):.2f} m/s from the "
+        f"constant-input fit; the constant torques stay under values, the histories are in "
+        f"profiles"
+    )  # fmt: skip
+    info["notes"] = notes
+    warnings = list(info.get("warnings", []))
+    if not hinfo["converged"]:
+        warnings.append("the history fit did not meet its convergence test")
+    info["warnings"] = warnings
+    return dataclasses.replace(
+        rec0, estimate=estimate, values=values, std=std, ci95=ci95, covariance=cov,
+        correlation=corr, loss=float(hinfo["loss"]), residuals=np.asarray(fit["r_data"]),
+        predicted=np.asarray(fit["predicted"]), info=info, profiles=dict(fit["profiles"]),
+        profiles_std={n: np.asarray(v) for n, v in fit["profiles_std"].items()},
+    )  # fmt: skip
+
+
+__all__ = ["check_profiles", "fit_histories", "merge", "second_difference"]
