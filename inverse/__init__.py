@@ -41,6 +41,7 @@ from ._priors import DEFAULT_PRIORS, P_REF, Prior
 from ._case import Case, CaseError, check_out_dir, check_readable, load_case, reconstruct_case
 from ._profile import CHI2_95
 from ._problem import DEFAULT_BOUNDS, DEFAULT_UNKNOWNS, ENDS, UNITS, UNKNOWN_NAMES, Problem
+from ._histories import fit_histories
 from ._reconstruct import reconstruct
 from ._report import ASSUMPTIONS, SCHEMA_VERSION, format_budget, format_table, plot_fit, \
     report_record, write_report
@@ -82,6 +83,7 @@ __all__ = [
     "Uncertainty",
     "critical_speed",
     "drag_factor_speed",
+    "fit_histories",
     "format_table",
     "gauss_newton_uncertainty",
     "load_marks",

@@ -173,7 +173,9 @@ def plot_fit(rec, path) -> None:
     """Write the fit plot (PNG) to ``path``: per observed wheel, observed vs fitted
     deposit [mg/m; the file's unit in relative mode] along the mark s [m] (the readings
     and the fitted mean over each reading's cell), and the weighted (dimensionless)
-    residuals below."""
+    residuals below; after a history fit (``rec.profiles``) a bottom panel with each
+    recovered input history against time from the onset [s] (N m per wheel or rad), its
+    knots and a ±1.96 sd band."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -183,8 +185,13 @@ def plot_fit(rec, path) -> None:
     unit = "intensity (file unit)" if rec.relative else "deposit [mg/m]"
     conv = 1.0 if rec.relative else tj.KG_TO_MG
     wheels = obs.wheels
-    fig, axes = plt.subplots(2, len(wheels), figsize=(4.2 * len(wheels), 6.4), squeeze=False,
-                             sharex="col", gridspec_kw=dict(height_ratios=[3, 1.3]))  # fmt: skip
+    hist = bool(getattr(rec, "profiles", None))
+    ratios = [3, 1.3] + ([2.2] if hist else [])
+    fig, axes = plt.subplots(len(ratios), len(wheels), squeeze=False, sharex="col",
+                             figsize=(4.2 * len(wheels), 6.4 + (3.0 if hist else 0.0)),
+                             gridspec_kw=dict(height_ratios=ratios))  # fmt: skip
+    if hist:
+        _history_panel(fig, axes, rec)
     for i, name in enumerate(wheels):
         w = WHEELS.index(name)
         sel = obs.wheel == w
@@ -211,6 +218,29 @@ def plot_fit(rec, path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _history_panel(fig, axes, rec):
+    """The bottom row of :func:`plot_fit`: one panel across the columns with each
+    recovered history (piecewise linear through its knots) and its ±1.96 sd band."""
+    gs = axes[-1, 0].get_gridspec()
+    for a in axes[-1]:
+        a.remove()
+    ax = fig.add_subplot(gs[-1, :])
+    for i, (name, prof) in enumerate(rec.profiles.items()):
+        t = np.asarray(prof.times, float)
+        v = np.asarray(prof.values, float)
+        sd = np.asarray(rec.profiles_std.get(name, np.zeros_like(v)), float)
+        sd = np.where(np.isfinite(sd), sd, 0.0)
+        color = f"C{i}"
+        ax.fill_between(t, v - 1.96 * sd, v + 1.96 * sd, color=color, alpha=0.2, lw=0)
+        ax.plot(t, v, "o-", ms=3.5, lw=1.4, color=color, label=f"{name} [{unit_of(name)}]")
+    ax.set_xlabel("time from the braking onset [s]")
+    ax.set_ylabel("recovered input")
+    ax.set_title("recovered input histories (knots, ±1.96 sd band)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    axes[-1, 0] = ax  # (the caller's loop uses rows 0 and 1 only)
 
 
 # ---------------------------------------------------------------------------------------

@@ -118,6 +118,13 @@ def add_parser(subparsers):
                    help="the Laplace (local-curvature) interval of v0 instead of its profile "
                    "likelihood: faster, too narrow where the misfit is flat along the "
                    "mark-length valley")  # fmt: skip
+    p.add_argument("--profile", action="append", default=[], metavar="NAME=K",
+                   help="also recover the history of an input (brake_torque_front, "
+                   "brake_torque_rear or steering_wheel_angle) on K knots (2-32) over the "
+                   "braking time, with v0; repeatable")  # fmt: skip
+    p.add_argument("--anti-lock", action="store_true",
+                   help="the vehicle braked with anti-lock brakes (the torques are the "
+                   "demanded ones)")  # fmt: skip
     p.add_argument("--end", choices=("rest", "impact"), default="rest",
                    help="where the marks end: the vehicle at rest (default) or an impact")  # fmt: skip
     p.add_argument("--impact-at", metavar="DIST", default=None,
@@ -166,6 +173,27 @@ def _parse_known(items):
             raise ValueError(f"--known: unknown name {name!r} (use {names})")
         known[name] = parse_value(value, _dimension(name), f"--known {name}")
     return known
+
+
+def _parse_profiles(items) -> dict:
+    """``--profile NAME=K`` options as {name: knot count}, checked."""
+    out = {}
+    for item in items:
+        name, value = _split(item, "--profile", "NAME=K")
+        try:
+            k = int(value)
+        except ValueError:
+            raise ValueError(f"--profile {name}: the knot count must be an integer in 2..32, "
+                             f"got {value!r}") from None  # fmt: skip
+        out[name] = k
+    if not out:
+        return {}
+    from inverse._histories import check_profiles
+
+    try:
+        return check_profiles(out)
+    except ValueError as e:
+        raise ValueError(f"--profile: {e}") from None
 
 
 def _parse_priors(items):
@@ -295,6 +323,11 @@ def _prepare_marks(args, say):
                   seed=DEFAULT_SEED if args.seed is None else args.seed,
                   priors=priors, default_priors=not args.no_default_priors,
                   profile=not args.no_profile, **_impact_args(args))  # fmt: skip
+    profiles = _parse_profiles(getattr(args, "profile", []))
+    if profiles:
+        kwargs["profiles"] = profiles
+    if getattr(args, "anti_lock", False):
+        kwargs["known"] = dict(known, anti_lock=True)
     if args.dt is not None:
         kwargs["dt"] = args.dt
     inputs = [("marks", path)] + ([("parameters", args.params)] if args.params else [])

@@ -1,0 +1,231 @@
+"""The history fit (inverse._histories): brake/steering inputs on knots with v0.
+
+Fast: the second-difference prior, argument checks, a small constant-torque case (the
+history fit's v0 within the constant fit's interval), the shapes and JSON of
+``rec.profiles``, the CLI options and the plot panel (one compiled fit shared by a
+module-scoped fixture). Slow: accuracy on marks synthesized at dt = 0.5 ms with 3% noise
+and input shapes the knots do not represent exactly (no inverse crime).
+"""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+import inverse
+import twqd_jax as tj
+from inverse._histories import check_profiles, second_difference, smoothness_rows
+
+jax.config.update("jax_enable_x64", True)
+
+FINE_DT = 0.5e-3  # s: the truth's step, a tenth of the fit's
+
+
+# ---------------------------------------------------------------------------------------
+# the prior and the checks
+# ---------------------------------------------------------------------------------------
+def test_second_difference_annihilates_lines_and_scales_curvature():
+    D = second_difference(6)
+    assert D.shape == (4, 6)
+    t = np.linspace(0.0, 1.0, 6)
+    np.testing.assert_allclose(D @ (3.0 + 2.0 * t), 0.0, atol=1e-12)  # a line: no penalty
+    h = t[1] - t[0]
+    np.testing.assert_allclose(D @ t**2, 2.0 * h * h, rtol=1e-12)  # exact for a parabola
+    assert second_difference(2).shape == (0, 2)
+    S = smoothness_rows((3, 4), (2.0, 4.0))
+    assert S.shape == (1 + 2, 7)
+    np.testing.assert_allclose(S[0, :3], np.array([1, -2, 1]) / 2.0)
+    np.testing.assert_allclose(S[1:, 3:], second_difference(4) / 4.0)
+
+
+@pytest.mark.parametrize("profiles, match", [
+    ({"v0": 8}, "profiles: 'v0' is not one of"),
+    ({"brake_torque_front": 1}, r"knot count in 2\.\.32"),
+    ({"brake_torque_front": 33}, r"knot count in 2\.\.32"),
+    ({"brake_torque_front": 4.0}, r"knot count in 2\.\.32"),
+    ({}, "non-empty dict"),
+])  # fmt: skip
+def test_bad_profiles_are_refused_naming_the_argument(profiles, match):
+    with pytest.raises(ValueError, match=match):
+        check_profiles(profiles)
+
+
+def test_bad_smoothness_and_anti_lock_are_refused():
+    with pytest.raises(ValueError, match="smoothness must be a finite weight >= 0"):
+        check_profiles({"brake_torque_rear": 4}, smoothness=-1.0)
+    obs = inverse.synthesize(tj.default_params(), tj.Maneuver(8.0, 0.0, 700.0, 450.0),
+                             np.arange(0.0, 6.0, 0.5))  # fmt: skip
+    with pytest.raises(ValueError, match="smoothness .* needs profiles="):
+        inverse.reconstruct(obs, tj.default_params(), smoothness=1.0)
+    with pytest.raises(ValueError, match=r"known\['anti_lock'\] must be True or False"):
+        inverse.reconstruct(obs, tj.default_params(), known={"anti_lock": "yes"})
+
+
+# ---------------------------------------------------------------------------------------
+# a small constant-torque case, shared
+# ---------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def constant_case():
+    """Constant torques (the engine's 0.15 s ramp), 3% noise; the constant fit and the
+    2 × 4-knot history fit of the same marks (no priors, no v0 profile: fast)."""
+    p = tj.default_params()
+    truth = tj.Maneuver(12.0, 0.0, 700.0, 450.0)
+    obs = inverse.synthesize(p, truth, np.arange(0.0, 14.0, 0.5), noise=0.03,
+                             key=jax.random.PRNGKey(1))  # fmt: skip
+    kw = dict(profile=False, default_priors=False, n_starts=2)
+    rec0 = inverse.reconstruct(obs, p, **kw)
+    rec = inverse.reconstruct(obs, p, profiles={"brake_torque_front": 4, "brake_torque_rear": 4},
+                              **kw)  # fmt: skip
+    return truth, rec0, rec
+
+
+def test_constant_torques_history_v0_within_the_lm_interval(constant_case):
+    # (d): the history fit reproduces the constant fit's v0 to within its 95% interval; the
+    # knots reproduce the constant torques to within 3 of their own sd (a constant is in
+    # the knots' span, so they should agree to the noise)
+    truth, rec0, rec = constant_case
+    j = rec0.unknowns.index("v0")
+    lo, hi = rec0.ci95[j]
+    assert lo <= rec.values["v0"] <= hi
+    for n in ("brake_torque_front", "brake_torque_rear"):
+        v, sd = rec.profiles[n].values, rec.profiles_std[n]
+        assert np.all(np.isfinite(v)) and np.all(np.isfinite(sd)) and np.all(sd > 0)
+        assert np.all(np.abs(v - getattr(truth, n)) < 3.0 * sd + 0.02 * getattr(truth, n))
+    info = rec.info["histories"]
+    assert info["smoothness"] in info["lambda_grid"]
+    assert info["optimizer"].startswith("optax.lbfgs")
+
+
+def test_profiles_shapes_identifiability_and_json(constant_case, tmp_path):
+    _, rec0, rec = constant_case
+    assert rec0.profiles == {} and rec0.profiles_std == {}
+    assert "profiles" not in rec0.to_dict()
+    for n in ("brake_torque_front", "brake_torque_rear"):
+        prof = rec.profiles[n]
+        assert isinstance(prof, tj.Profile)
+        assert prof.times.shape == prof.values.shape == rec.profiles_std[n].shape == (4,)
+        assert prof.times[0] == 0.0 and np.all(np.diff(prof.times) > 0)
+        share = rec.info["profiles_identifiability"][n]["data_share"]
+        assert len(share) == 4 and all(0.0 <= s <= 1.0 + 1e-9 for s in share)
+    path = tmp_path / "rec.json"
+    rec.to_json(path)
+    d = json.loads(path.read_text())
+    assert d["profiles"]["brake_torque_front"]["unit"] == "N m"
+    assert len(d["profiles"]["brake_torque_rear"]["std"]) == 4
+    assert np.all(np.isfinite(rec.residuals)) and np.isfinite(rec.loss)
+
+
+def test_fit_png_gains_the_history_panel(constant_case, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    _, rec0, rec = constant_case
+    made = []
+    orig = plt.Figure.savefig
+
+    def keep(fig, *a, **k):
+        made.append([ax.get_title() for ax in fig.axes])
+        return orig(fig, *a, **k)
+
+    plt.Figure.savefig = keep
+    try:
+        inverse.plot_fit(rec, tmp_path / "fit.png")
+        inverse.plot_fit(rec0, tmp_path / "fit0.png")
+    finally:
+        plt.Figure.savefig = orig
+    assert (tmp_path / "fit.png").stat().st_size > 0
+    assert any("recovered input histories" in t for t in made[0])
+    assert not any("recovered input histories" in t for t in made[1])
+
+
+# ---------------------------------------------------------------------------------------
+# the CLI options
+# ---------------------------------------------------------------------------------------
+def test_cli_profile_and_anti_lock_options(monkeypatch, tmp_path):
+    from twqd_jax.cli import main
+    from twqd_jax.cli import reconstruct as cmd
+
+    seen = {}
+
+    def fake(obs, params, **kw):
+        seen.update(kw)
+        raise ValueError("stop here")
+
+    monkeypatch.setattr(cmd.inverse, "reconstruct", fake)
+    rc = main(["reconstruct", "--profile", "brake_torque_front=8", "--profile",
+               "brake_torque_rear=6", "--anti-lock", "--out", str(tmp_path / "o"), "--no-cache"])  # fmt: skip
+    assert rc == 2
+    assert seen["profiles"] == {"brake_torque_front": 8, "brake_torque_rear": 6}
+    assert seen["known"]["anti_lock"] is True
+    assert cmd._parse_profiles([]) == {}
+    with pytest.raises(ValueError, match="--profile: .*knot count in 2..32"):
+        cmd._parse_profiles(["brake_torque_front=40"])
+    with pytest.raises(ValueError, match="--profile brake_torque_front: the knot count"):
+        cmd._parse_profiles(["brake_torque_front=x"])
+    with pytest.raises(ValueError, match="is not one of"):
+        cmd._parse_profiles(["v0=4"])
+
+
+# ---------------------------------------------------------------------------------------
+# accuracy without an inverse crime (slow)
+# ---------------------------------------------------------------------------------------
+def _marks(truth, length, noise=0.03, seed=3):
+    return inverse.synthesize(tj.default_params(), truth, np.arange(0.0, length, 0.5),
+                              noise=noise, key=jax.random.PRNGKey(seed), dt=FINE_DT)  # fmt: skip
+
+
+def _stop_time(truth):
+    """(stop time [s], longest wheel path [m]) of the truth."""
+    res = tj.simulate(tj.default_params(), truth, dt=2e-3, duration=12.0)
+    return float(res.stop_time), float(np.max(np.asarray(res.path_length)))
+
+
+@pytest.mark.slow
+def test_pedal_applied_over_0_6_s_v0_within_2_percent():
+    # (a): the torques rise linearly over 0.6 s (a shape the knots, spread over the whole
+    # stop, represent only approximately); v0 within 2% (the issue's tolerance)
+    press_f = tj.Profile([0.0, 0.6], [0.0, 1400.0])
+    press_r = tj.Profile([0.0, 0.6], [0.0, 900.0])
+    truth = tj.Maneuver(20.0, 0.0, press_f, press_r, ramp_time=0.0)
+    _, reach = _stop_time(truth)
+    obs = _marks(truth, reach + 2.0)
+    rec = inverse.reconstruct(obs, tj.default_params(), known={"ramp_time": 0.0},
+                              profiles={"brake_torque_front": 8, "brake_torque_rear": 8})  # fmt: skip
+    assert abs(rec.values["v0"] / 20.0 - 1.0) < 0.02
+
+
+@pytest.mark.slow
+def test_release_time_within_0_15_s_and_v0_within_2_percent():
+    # (b): locked braking, then the torques drop to a third (the wheels roll again) 1 s
+    # before the marks end; the release is where the recovered front history crosses the
+    # midpoint of its levels: within 0.15 s, v0 within 2%
+    t_rel = 1.6
+    for _ in range(3):  # place the release 1 s before the stop
+        f = tj.Profile([0.0, t_rel, t_rel + 0.05], [1500.0, 1500.0, 500.0])
+        r = tj.Profile([0.0, t_rel, t_rel + 0.05], [950.0, 950.0, 320.0])
+        truth = tj.Maneuver(18.0, 0.0, f, r, ramp_time=0.15)
+        t_stop, reach = _stop_time(truth)
+        t_rel += (t_stop - 1.0) - t_rel
+    obs = _marks(truth, reach + 2.0)
+    rec = inverse.reconstruct(obs, tj.default_params(),
+                              profiles={"brake_torque_front": 8, "brake_torque_rear": 8})  # fmt: skip
+    prof = rec.profiles["brake_torque_front"]
+    tt = np.linspace(0.0, float(prof.times[-1]), 2001)
+    vv = np.interp(tt, prof.times, prof.values)
+    mid = 0.5 * (1500.0 + 500.0)
+    t_hat = float(tt[np.nonzero(vv < mid)[0][0]])
+    assert abs(t_hat - (t_rel + 0.025)) < 0.15
+    assert abs(rec.values["v0"] / 18.0 - 1.0) < 0.02
+
+
+@pytest.mark.slow
+def test_abs_stop_v0_within_3_percent():
+    # (c): an anti-lock stop (demanded torques well above locking); v0 within 3%
+    truth = tj.Maneuver(20.0, 0.0, 1800.0, 1100.0, anti_lock=True)
+    _, reach = _stop_time(truth)
+    obs = _marks(truth, reach + 2.0)
+    rec = inverse.reconstruct(obs, tj.default_params(), known={"anti_lock": True})
+    assert abs(rec.values["v0"] / 20.0 - 1.0) < 0.03
