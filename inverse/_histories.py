@@ -124,7 +124,8 @@ def simulate_marks_rev(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, i
 
         stop_when = passed
     final, _, (path, dep), _ = tj.run_steps(
-        step, tj.initial_state(params, maneuver.v0), n_steps, dt, moving=tj.still_moving,
+        step, tj.initial_state(params, maneuver.v0, maneuver.anti_lock), n_steps, dt,
+        moving=tj.still_moving,
         record=lambda state, aux: (state.path, aux["deposit"]),
         tail=lambda state: (state.path, jnp.zeros_like(state.path)),
         stop_when=stop_when, reverse=True, checkpoint=checkpoint,
