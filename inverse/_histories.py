@@ -47,7 +47,7 @@ from twqd_jax._inputs import PROFILE_FIELDS
 
 from ._loss import HELD, weighted_residuals, whiten
 from ._observations import cell_means
-from ._problem import DEFAULT_BOUNDS, _assemble
+from ._problem import DEFAULT_BOUNDS, _assemble, sigmoid_np
 
 PROFILE_NAMES = PROFILE_FIELDS  # the inputs that take a history
 KNOTS_MIN, KNOTS_MAX = 2, 32
@@ -332,7 +332,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
     def linear(x):
         """Jacobian in physical units and residual groups at x."""
         J, r, aux = _jacobian(hp, x)
-        sig = 1.0 / (1.0 + np.exp(-np.asarray(x)))
+        sig = sigmoid_np(x)
         dth = np.maximum((hp.hi - hp.lo) * sig * (1.0 - sig), 1e-300)
         Jp = J / dth[None, :]
         M = int(data["y"].shape[0])
@@ -400,11 +400,12 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
     with np.errstate(invalid="ignore", divide="ignore"):
         share = np.diag(C @ (Jd.T @ Jd) @ C) / np.diag(C)
     z95 = Z95
-    sig = 1.0 / (1.0 + np.exp(-x))
+    sig = sigmoid_np(x)
     dth = np.maximum((hp.hi - hp.lo) * sig * (1.0 - sig), 1e-300)
     sd_z = sd / dth
-    ci = np.stack([hp.lo + (hp.hi - hp.lo) / (1 + np.exp(-(x - z95 * sd_z))),
-                   hp.lo + (hp.hi - hp.lo) / (1 + np.exp(-(x + z95 * sd_z)))], 1)  # fmt: skip
+    sd_z = np.where(np.isfinite(sd_z), sd_z, np.inf)
+    ci = np.stack([hp.lo + (hp.hi - hp.lo) * sigmoid_np(x - z95 * sd_z),
+                   hp.lo + (hp.hi - hp.lo) * sigmoid_np(x + z95 * sd_z)], 1)  # fmt: skip
     out_profiles, out_std, ident = {}, {}, {}
     c = hp.p_o
     for n, k in zip(hist, hp.sizes):
