@@ -43,13 +43,12 @@ import optax
 
 import twqd_jax as tj
 
-from twqd_jax._inputs import PROFILE_FIELDS
-
 from ._loss import HELD, weighted_residuals, whiten
 from ._observations import cell_means
 from ._problem import DEFAULT_BOUNDS, _assemble, sigmoid_np
 
-PROFILE_NAMES = PROFILE_FIELDS  # the inputs that take a history
+# the Maneuver fields that accept a tj.Profile (docs/model.md §4.10; not public in twqd_jax)
+PROFILE_NAMES = ("steering_wheel_angle", "brake_torque_front", "brake_torque_rear")
 KNOTS_MIN, KNOTS_MAX = 2, 32
 LAMBDA_GRID = tuple(10.0 ** e for e in range(-2, 7))  # GCV grid of the smoothness weight
 MAX_ITER = 150  # L-BFGS iterations, at most

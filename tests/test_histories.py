@@ -259,3 +259,11 @@ def test_abs_stop_v0_within_3_percent():
     obs = _marks(truth, reach + 2.0)
     rec = inverse.reconstruct(obs, tj.default_params(), known={"anti_lock": True})
     assert abs(rec.values["v0"] / 20.0 - 1.0) < 0.03, _say(rec)
+
+
+def test_profile_names_are_the_engines_profile_fields():
+    # inverse may not import twqd_jax's private modules: the list is repeated there
+    from inverse._histories import PROFILE_NAMES
+    from twqd_jax._inputs import PROFILE_FIELDS
+
+    assert PROFILE_NAMES == PROFILE_FIELDS
