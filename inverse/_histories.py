@@ -15,8 +15,8 @@ input's knot values v, s the width of that input's bounds (so λ is dimensionles
 Optimiser. Many unknowns and one scalar loss: optax's L-BFGS with its zoom line search
 on reverse-mode gradients through the engine's checkpointed time loop
 (:func:`twqd_jax.run_steps` with ``reverse=True``), a Python loop around one jitted
-update (the update compiles once, in ~the time of one gradient; measured against
-``lax.while_loop`` over the updates it compiles faster and is as fast per step).
+update (the update compiles once and every warm call reuses it; a ``lax.while_loop``
+over the updates has not been compared).
 
 λ. Unless given (``smoothness=``), generalised cross-validation on the problem linearised
 at the warm start: GCV(λ) = m‖r_λ‖² / (m − tr A_λ)², r_λ the linearised data residuals

@@ -102,7 +102,8 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
 
         stop_when = passed
     final, _, (path, dep), k_end = tj.run_steps(
-        step, tj.initial_state(params, maneuver.v0), n_steps, dt, moving=tj.still_moving,
+        step, tj.initial_state(params, maneuver.v0, maneuver.anti_lock), n_steps, dt,
+        moving=tj.still_moving,
         record=lambda state, aux: (state.path, aux["deposit"]),
         # after the last step the vehicle stands still: path held, no further deposit
         tail=lambda state: (state.path, jnp.zeros_like(state.path)),

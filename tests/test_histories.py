@@ -249,9 +249,6 @@ def test_release_time_within_0_15_s_and_v0_within_2_percent():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="the constant fit's forward (inverse._loss.simulate_marks) starts "
-                   "from initial_state without the ABS modulator's leaf; it needs "
-                   "initial_state(params, maneuver.v0, maneuver.anti_lock)", strict=False)
 def test_abs_stop_v0_within_3_percent():
     # (c): an anti-lock stop (demanded torques well above locking); v0 within 3%
     truth = tj.Maneuver(20.0, 0.0, 1800.0, 1100.0, anti_lock=True)
