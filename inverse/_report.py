@@ -210,11 +210,12 @@ def plot_fit(rec, path) -> None:
             ax.set_ylabel(unit)
             axr.set_ylabel("weighted residual")
             ax.legend(fontsize=8)
-    txt = ", ".join(
-        f"{n} = {rec.values[n]:.4g} ± {rec.std[j]:.2g} {unit_of(n)}" for j, n in enumerate(rec.unknowns)
-    )
-    fig.suptitle(f"Reconstruction: {txt}\nskid formula v0 = {rec.skid_formula_v0:.3g} m/s",
-                 fontsize=10)  # fmt: skip
+    parts = [f"{n} = {rec.values[n]:.4g} ± {rec.std[j]:.2g} {unit_of(n)}"
+             for j, n in enumerate(rec.unknowns)]  # fmt: skip
+    # five unknowns a line: with the nuisances one line ran off both edges of the figure
+    lines = [", ".join(parts[i:i + 5]) for i in range(0, len(parts), 5)]
+    fig.suptitle("Reconstruction: " + ",\n".join(lines)
+                 + f"\nskid formula v0 = {rec.skid_formula_v0:.3g} m/s", fontsize=10)  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
