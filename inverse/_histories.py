@@ -43,8 +43,7 @@ import optax
 
 import twqd_jax as tj
 
-from ._loss import HELD, weighted_residuals, whiten
-from ._observations import cell_means
+from ._loss import simulate_marks, weighted_residuals, whiten
 from ._problem import DEFAULT_BOUNDS, _assemble, sigmoid_np
 
 # the Maneuver fields that accept a tj.Profile (docs/model.md §4.10; not public in twqd_jax)
@@ -102,39 +101,6 @@ def smoothness_rows(sizes, scales) -> np.ndarray:
     return out
 
 
-def simulate_marks_rev(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, impact_at=None,
-                       seen=None, anchor=0.0, checkpoint="nested"):  # fmt: skip
-    """:func:`inverse._loss.simulate_marks` on the reverse-mode loop of
-    :func:`twqd_jax.run_steps` (``reverse=True``: blocks of 50 steps, skipped once the
-    vehicle is frozen; ``checkpoint`` as there), so ``jax.grad`` passes. Returns
-    (f (M,) cell means [kg/m], dict gate, path_end (4,) [m], speed_end [m/s])."""
-    step = tj.model_step(maneuver, params, table, stage_loop=True, hold=HELD)
-    stop_when = None
-    if impact_at is not None:
-        model = step
-
-        def passed(state):
-            return jnp.max(jnp.where(seen > 0, state.path, 0.0)) >= impact_at
-
-        def step(state, t, dt):
-            new, aux = model(state, t, dt)
-            hit = passed(state)
-            return jax.tree_util.tree_map(lambda a, b: jnp.where(hit, a, b), state, new), aux
-
-        stop_when = passed
-    final, _, (path, dep), _ = tj.run_steps(
-        step, tj.initial_state(params, maneuver.v0, maneuver.anti_lock), n_steps, dt,
-        moving=tj.still_moving,
-        record=lambda state, aux: (state.path, aux["deposit"]),
-        tail=lambda state: (state.path, jnp.zeros_like(state.path)),
-        stop_when=stop_when, reverse=True, checkpoint=checkpoint,
-        anchor=tj.carry_anchor(maneuver, table) + anchor,
-    )  # fmt: skip
-    f = cell_means(path, dep, wheel, lo, hi)
-    speed = jnp.sqrt(final.u**2 + final.v**2 + 1e-12)
-    return f, dict(gate=final.gate, path_end=final.path, speed_end=speed)
-
-
 def _theta(x, lo, hi):
     return lo + (hi - lo) * jax.nn.sigmoid(x)
 
@@ -155,9 +121,10 @@ def _residuals(x, c):
         fields[n] = tj.Profile(c["times"][n], th_k[j:j + k])
         j += k
     man = man.replace(**fields)
-    f, info = simulate_marks_rev(
+    f, info = simulate_marks(
         p, man, table, d["wheel"], d["lo"], d["hi"], dt=d["dt"], n_steps=n_steps,
         impact_at=d["impact_at"] if impact else None, seen=d["seen"], anchor=anchor,
+        reverse=True, checkpoint="nested",
     )  # fmt: skip
     r0, k = weighted_residuals(f, d["y"], d["sigma"], d["mask"], use_sigma=d["use_sigma"],
                                relative=d["relative"], rel=d["rel"], floor=d["floor"])  # fmt: skip

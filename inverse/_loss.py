@@ -52,7 +52,8 @@ HELD = ("x", "y", "yaw", "wear", "distance", "moving_time", "e_brake", "e_roll",
 
 
 def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_name=None,
-                   stage_loop=True, impact_at=None, seen=None, anchor=0.0):
+                   stage_loop=True, impact_at=None, seen=None, anchor=0.0, reverse=False,
+                   checkpoint="none"):  # fmt: skip
     """Simulated mean deposit over each measurement cell, and run diagnostics.
 
     Args:
@@ -71,6 +72,10 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
         seen: (4,) 1 for an observed wheel (with ``impact_at``).
         anchor: a zero that depends on every fitted input (:func:`twqd_jax.carry_anchor`
             and any fitted parameter leaf).
+        reverse, checkpoint: the reverse-mode loop of :func:`twqd_jax.run_steps` (blocks
+            of 50 steps, skipped once the vehicle is frozen, so ``jax.grad`` passes; the
+            history fit, :mod:`inverse._histories`) and its memory mode; default the
+            forward-mode ``while_loop`` described below.
 
     The time loop is a ``lax.while_loop`` that ends at the horizon or once the stop latch
     has fallen below ``GATE_DONE`` (the vehicle is frozen: every later step would leave
@@ -107,7 +112,7 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
         record=lambda state, aux: (state.path, aux["deposit"]),
         # after the last step the vehicle stands still: path held, no further deposit
         tail=lambda state: (state.path, jnp.zeros_like(state.path)),
-        stop_when=stop_when, axis_name=axis_name,
+        stop_when=stop_when, axis_name=axis_name, reverse=reverse, checkpoint=checkpoint,
         anchor=tj.carry_anchor(maneuver, table) + anchor,
     )  # fmt: skip
     f = cell_means(path, dep, wheel, lo, hi)
