@@ -87,8 +87,13 @@ def check_bounds(unknowns, bounds) -> np.ndarray:
 
 
 def base_maneuver(unknowns, known):
-    """(manoeuvre with the known fields, known friction scale or None)."""
+    """(manoeuvre with the known fields, known friction scale or None). ``known`` may
+    also hold ``anti_lock`` (True/False: the manoeuvre's static ABS switch, docs/model.md
+    §4.11), so every problem built from the same ``known`` runs the same brake."""
     known = dict(known or {})
+    anti_lock = known.pop("anti_lock", False)
+    if not isinstance(anti_lock, (bool, np.bool_)):
+        raise ValueError(f"known['anti_lock'] must be True or False, got {anti_lock!r}")
     for k in known:
         if k not in UNKNOWN_NAMES:
             raise ValueError(f"known: {k!r} is not one of {', '.join(UNKNOWN_NAMES)}")
@@ -98,7 +103,7 @@ def base_maneuver(unknowns, known):
         if k not in unknowns and k not in known:
             raise ValueError(f"{k} is neither an unknown nor given in known=")
     fields = {k: float(known.get(k, KNOWN_DEFAULTS[k])) for k in tj.MANEUVER_FIELDS}
-    man = tj.Maneuver(**fields)
+    man = tj.Maneuver(**fields, anti_lock=bool(anti_lock))
     tj.check_maneuver(man)
     mu_scale = known.get(FRICTION_SCALE)
     return man, (None if mu_scale is None else float(mu_scale))

@@ -252,13 +252,6 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         profiles = check_profiles(profiles, smoothness)
     elif smoothness is not None:
         raise ValueError("smoothness is the weight of the history fit's prior: it needs profiles=")
-    known = dict(known or {})
-    anti_lock = known.pop("anti_lock", False)
-    if not isinstance(anti_lock, (bool, np.bool_)):
-        raise ValueError(f"known['anti_lock'] must be True or False, got {anti_lock!r}")
-    anti_lock = bool(anti_lock)
-    if anti_lock:
-        profile = False
     if not (isinstance(n_starts, (int, np.integer)) and 1 <= n_starts <= 64):
         raise ValueError(f"n_starts must be an integer in 1..64, got {n_starts!r}")
     if not (isinstance(max_iter, (int, np.integer)) and 1 <= max_iter <= 1000):
@@ -267,7 +260,10 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
                  rel=rel, floor=floor, pad_to=pad_to, priors=priors,
                  default_priors=default_priors, end=end, impact_at=impact_at,
                  impact_speed=impact_speed)  # fmt: skip
-    prob = _problem(anti_lock, obs, params, duration=duration, **setup)
+    prob = Problem(obs, params, duration=duration, **setup)
+    anti_lock = bool(prob.base.anti_lock)
+    if anti_lock:
+        profile = False  # (not run with ABS so far: v0's interval is the Laplace one)
     names, p = prob.names, len(prob.names)
     where = (f"marks end at an impact {prob.impact_at:.2f} m from the braking onset"
              + (f" ({prob.n_dropped} readings past it not compared)" if prob.n_dropped else "")
@@ -287,7 +283,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         params_a = _params_at_means(prob)
     else:
         params_a = params
-    prob_a = _problem(anti_lock, obs, params_a, duration=duration, **setup_a) if nuis else prob
+    prob_a = Problem(obs, params_a, duration=duration, **setup_a) if nuis else prob
     theta0 = problem_starts(prob_a, int(n_starts), int(seed))
     say(
         f"fitting {', '.join(prob_a.names)} from {n_starts} starts "
@@ -299,7 +295,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     for _ in range(3):
         if not _short(prob_a, out, best_start(out)) or prob_a.duration >= MAX_HORIZON:
             break
-        prob_a = _problem(anti_lock, obs, params_a, duration=2.0 * prob_a.duration, **setup_a)
+        prob_a = Problem(obs, params_a, duration=2.0 * prob_a.duration, **setup_a)
         say(f"the fitted vehicle had not stopped: refitting with a {prob_a.duration:g} s horizon")
         out = solve(prob_a, theta0, max_iter=max_iter)
     out_a = out
@@ -318,7 +314,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     s2_used, rho_used = 1.0, 0.0
     if nuis:
         if prob_a.duration != prob.duration:
-            prob = _problem(anti_lock, obs, params, duration=prob_a.duration, **setup)
+            prob = Problem(obs, params, duration=prob_a.duration, **setup)
         s2_used, rho_used, _, _ = _noise(prob_a, out, best_start(out), len(prob_a.names))
         th = out["theta"][best_start(out)]
         theta_b = np.array([th[prob_a.names.index(n)] if n in prob_a.names else
@@ -539,16 +535,6 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         rec = merge(rec, fit)
         rec.info["wall_time_s"] = time.perf_counter() - t_start
     return rec
-
-
-def _problem(anti_lock, obs, params, **kw):
-    """:class:`Problem` with the manoeuvre's ``anti_lock`` switch set (a static field of
-    the known manoeuvre: it selects the compiled ABS step)."""
-    prob = Problem(obs, params, **kw)
-    if anti_lock:
-        prob.base = prob.base.replace(anti_lock=True)
-        prob.data["base"] = prob.data["base"].replace(anti_lock=True)
-    return prob
 
 
 __all__ = ["reconstruct"]
