@@ -17,8 +17,10 @@ form ``twqd case init`` writes)::
     [vehicle]  file = "sedan.toml" (a parameter file, twqd params) and/or leaves, m = "1480 kg"
     [tire] [rubber]                   # leaves by field name, with units
     [road]     base = "dry_asphalt", friction = "persson", mu = 0.7 (constant law), leaves
-    [fit]      unknowns = [...], starts = 8, seed = 0, dt = "5 ms", profile = true
-    [known]    steering_wheel_angle = "-86 deg", ramp_time = "150 ms", mu_scale = 1
+    [fit]      unknowns = [...], starts = 8, seed = 0, dt = "5 ms", profile = true,
+               profiles = { brake_torque_front = 8, brake_torque_rear = 8 }, smoothness = 1.0
+    [known]    steering_wheel_angle = "-86 deg", ramp_time = "150 ms", mu_scale = 1,
+               anti_lock = true
     [bounds]   v0 = ["5 m/s", "40 m/s"]
     [priors]   defaults = true, drag_factor = "0.72 ± 0.04", m = "1480 kg ± 40 kg", wear_b = "none"
     [end]      at = "rest" | "impact", impact_at = "31.5 m", impact_speed = "40 km/h ± 7 km/h"
@@ -30,6 +32,13 @@ Rules:
 * Values carry units (:func:`twqd_jax.parse_quantity`); a bare number is SI. A prior is
   ``"MEAN ± SD"`` (``+-`` and ``+/-`` too) with the unit on both sides, or on neither for a
   dimensionless quantity; ``"none"`` drops a default prior.
+* ``fit.profiles`` (input name = knot count, 2–32 each, names ``brake_torque_front``,
+  ``brake_torque_rear``, ``steering_wheel_angle``) also fits those input histories on
+  knots after the constant fit (docs/model.md §8.17), checked by
+  :func:`inverse._histories.check_profiles`; ``fit.smoothness`` is the weight λ ≥ 0 of
+  their smoothness prior (dimensionless; absent: chosen by GCV) and needs ``profiles``.
+  ``known.anti_lock = true`` says the vehicle braked with anti-lock brakes (§4.11; the
+  torques are then the demanded ones).
 * Inline leaves override those of ``vehicle.file``; ``wheelbase``/``front_load_share``
   are taken only in the parameter file (they are resolved there into ``a`` and ``b``).
 * Every problem is reported at once, each as ``FILE, line N: KEY ...: what was found;
@@ -59,7 +68,8 @@ GROUP_TABLES = tuple(tj.PARAM_INFO)  # vehicle, tire, road, rubber
 DERIVED = ("wheelbase", "front_load_share")  # parameter-file-only derived inputs
 TOP_KEYS = ("title", "marks", "relative", "out", "fit", "known", "bounds", "priors", "end",
             *GROUP_TABLES)  # fmt: skip
-FIT_KEYS = ("unknowns", "starts", "seed", "dt", "profile")
+FIT_KEYS = ("unknowns", "starts", "seed", "dt", "profile", "profiles", "smoothness")
+ANTI_LOCK = "anti_lock"  # the manoeuvre's static ABS switch, a [known] key (true/false)
 END_KEYS = ("at", "impact_at", "impact_speed")
 _PM = re.compile(r"\s*(?:±|\+/-|\+-)\s*")
 _HEADER = re.compile(r"^\s*\[\s*([^\[\]]+?)\s*\]\s*(?:#.*)?$")
@@ -118,6 +128,8 @@ class Case:
         end, impact_at, impact_speed: where the marks end (``impact_speed`` a
             (mean, sd) prior [m/s] or None).
         n_starts, seed, dt, profile: fit settings.
+        profiles: input name → knot count of the histories to fit (empty: none).
+        smoothness: their smoothness weight λ (dimensionless), or None (GCV).
     """
 
     path: Path
@@ -145,6 +157,8 @@ class Case:
     seed: int
     dt: float
     profile: bool
+    profiles: dict = dataclasses.field(default_factory=dict)
+    smoothness: float | None = None
 
     @property
     def drag_factor(self):
@@ -157,6 +171,10 @@ class Case:
                   relative=self.relative, n_starts=self.n_starts, seed=self.seed, dt=self.dt,
                   priors=dict(self.priors), default_priors=self.default_priors,
                   end=self.end, profile=self.profile)  # fmt: skip
+        if self.profiles:
+            kw["profiles"] = dict(self.profiles)
+            if self.smoothness is not None:
+                kw["smoothness"] = self.smoothness
         if self.end == "impact":
             if self.impact_at is not None:
                 kw["impact_at"] = self.impact_at
@@ -183,6 +201,7 @@ class Case:
             end=self.end, impact_at=self.impact_at,
             impact_speed=None if self.impact_speed is None else list(self.impact_speed),
             starts=self.n_starts, seed=self.seed, dt=self.dt, profile=self.profile,
+            profiles=dict(self.profiles), smoothness=self.smoothness,
         )  # fmt: skip
 
 
@@ -268,8 +287,11 @@ class _Reader:
     def __init__(self, path, text):
         self.path, self.text, self.problems = path, text, []
 
-    def fail(self, key, message):
-        self.problems.append((key, key_line(self.text, key), message))
+    def fail(self, key, message, *, at=None):
+        """Record ``message`` against ``key``, on the line of ``at`` (a more precise
+        dotted key, e.g. an entry of an inline table) where that is found."""
+        line = key_line(self.text, at) if at else None
+        self.problems.append((key, line or key_line(self.text, key), message))
 
     def table(self, raw, key) -> dict:
         value = raw.get(key, {})
@@ -432,15 +454,66 @@ def _read_fit(rd: _Reader, raw):
         if dt is not None and not 1e-5 <= dt <= 0.02:
             rd.fail("fit.dt", f"fit.dt = {fit['dt']!r}: allowed: 0.01 ms to 20 ms")
     profile = rd.value("fit.profile", _kind, fit.get("profile", True), bool, "fit.profile")
-    return unknowns, starts, seed, dt, profile
+    profiles, smoothness = _read_profiles(rd, fit)
+    return unknowns, starts, seed, dt, profile, profiles, smoothness
+
+
+def _histories_message(exc, key) -> str:
+    """A message of :func:`inverse._histories.check_profiles` named by the case key
+    (``profiles[...]`` → ``fit.profiles[...]``)."""
+    msg = str(exc)
+    name = key.split(".")[-1]
+    return "fit." + msg if msg.startswith(name) else f"{key}: {msg}"
+
+
+def _read_profiles(rd: _Reader, fit):
+    """(profiles, smoothness) of ``[fit]``, each entry checked by
+    :func:`inverse._histories.check_profiles` (every bad entry reported)."""
+    from ._histories import KNOTS_MAX, KNOTS_MIN, PROFILE_NAMES, check_profiles
+
+    key, example = "fit.profiles", "{ brake_torque_front = 8, brake_torque_rear = 8 }"
+    profiles = {}
+    given = fit.get("profiles")
+    if "profiles" in fit and not (isinstance(given, dict) and given):
+        rd.fail(key, f"{key} = {given!r}: expected a table of input name = knot count "
+                f"({KNOTS_MIN}..{KNOTS_MAX}), e.g. profiles = {example}; names: "
+                f"{', '.join(PROFILE_NAMES)}")  # fmt: skip
+    elif given:
+        ok = True
+        for name, k in given.items():
+            try:
+                profiles.update(check_profiles({name: k}))
+            except ValueError as exc:
+                ok = False
+                rd.fail(key, _histories_message(exc, key), at=f"{key}.{name}")
+        if not ok:
+            profiles = {}
+    smoothness = None
+    if "smoothness" in fit:
+        skey = "fit.smoothness"
+        s = rd.value(skey, _number, fit["smoothness"], "dimensionless", skey)
+        if s is not None:
+            try:  # the same rule as reconstruct's (a dummy history where none is valid)
+                check_profiles(profiles or {PROFILE_NAMES[0]: KNOTS_MIN}, s)
+                smoothness = s
+            except ValueError as exc:
+                rd.fail(skey, _histories_message(exc, skey))
+        if "profiles" not in fit:
+            rd.fail(skey, f"{skey}: the weight of the history fit's smoothness prior; needs "
+                    f"fit.profiles (e.g. profiles = {example})")  # fmt: skip
+    return profiles, smoothness
 
 
 def _read_known_bounds(rd: _Reader, raw, unknowns):
     known, bounds = {}, {}
     for k, v in rd.table(raw, "known").items():
         key = f"known.{k}"
-        if k not in UNKNOWN_NAMES:
-            rd.fail(key, f"{key}: unknown name; allowed: {', '.join(UNKNOWN_NAMES)}")
+        if k == ANTI_LOCK:
+            if rd.value(key, _kind, v, bool, key) is not None:
+                known[k] = v
+        elif k not in UNKNOWN_NAMES:
+            rd.fail(key, f"{key}: unknown name; allowed: {', '.join(UNKNOWN_NAMES)}, "
+                    f"{ANTI_LOCK}")
         elif k in unknowns:
             rd.fail(key, f"{key}: {k} is also in fit.unknowns; give it in one place")
         else:
@@ -608,7 +681,7 @@ def load_case(path, *, check_out: bool = True) -> Case:
     out_name = rd.value("out", _kind, raw.get("out", DEFAULT_OUT), str, "out") or DEFAULT_OUT
     out = folder / out_name
     params, vehicle_file, base, friction, inline = _read_params(rd, raw, folder)
-    unknowns, starts, seed, dt, profile = _read_fit(rd, raw)
+    unknowns, starts, seed, dt, profile, profiles, smoothness = _read_fit(rd, raw)
     known, bounds = _read_known_bounds(rd, raw, unknowns)
     priors, prior_text, defaults = _read_priors(rd, raw, known, bool(relative))
     end, impact_at, impact_speed = _read_end(rd, raw)
@@ -622,7 +695,7 @@ def load_case(path, *, check_out: bool = True) -> Case:
         base=base, friction=friction, inline=inline, unknowns=unknowns, known=known,
         bounds=bounds, priors=priors, prior_text=prior_text, default_priors=bool(defaults),
         end=end, impact_at=impact_at, impact_speed=impact_speed, n_starts=starts, seed=seed,
-        dt=dt, profile=bool(profile),
+        dt=dt, profile=bool(profile), profiles=profiles, smoothness=smoothness,
     )  # fmt: skip
 
 
@@ -720,10 +793,15 @@ starts = 8                    # starts of the multi-start fit
 seed = 0
 # dt = "5 ms"                 # RK4 step
 profile = true                # v0's interval from its profile likelihood (slower, honest)
+# profiles = { brake_torque_front = 8, brake_torque_rear = 8 }
+                              # also fit these inputs' histories on K knots (2-32) over the
+                              # braking time (docs/model.md 8.17); also steering_wheel_angle
+# smoothness = 1.0            # their smoothness weight (dimensionless, >= 0; default: GCV)
 
 [known]                       # manoeuvre values known from the scene
 steering_wheel_angle = "0 deg"
 # ramp_time = "150 ms"        # brake build-up time, if measured (else a prior)
+# anti_lock = true            # braked with anti-lock brakes (the torques: the demanded ones)
 
 [bounds]                      # optional search ranges of the unknowns
 # v0 = ["5 m/s", "45 m/s"]

@@ -249,3 +249,160 @@ def test_case_init_writes_a_template_that_loads(tmp_path, capsys):
     # an existing case is not overwritten
     with pytest.raises(ValueError, match="already exist"):
         args.func(args)
+
+
+# -- input histories ([fit] profiles, smoothness) and anti-lock brakes ([known] anti_lock) --
+
+HIST = GOOD.replace("starts = 2", "starts = 2\nprofiles = { brake_torque_front = 8, "
+                    "brake_torque_rear = 6 }\nsmoothness = 1.5").replace(
+    'steering_wheel_angle = "0 deg"', 'steering_wheel_angle = "0 deg"\nanti_lock = true')
+
+
+def test_profiles_smoothness_and_anti_lock_load(folder):
+    case = inverse.load_case(_write(folder, HIST))
+    assert case.profiles == {"brake_torque_front": 8, "brake_torque_rear": 6}
+    assert case.smoothness == 1.5 and case.known["anti_lock"] is True
+    kw = case.reconstruct_kwargs()
+    assert kw["profiles"] == {"brake_torque_front": 8, "brake_torque_rear": 6}
+    assert kw["smoothness"] == 1.5
+    assert kw["known"] == {"steering_wheel_angle": 0.0, "anti_lock": True}
+    rec = case.settings()  # the report's record of the case (reconstruction.json "case")
+    assert rec["profiles"] == kw["profiles"] and rec["smoothness"] == 1.5
+    assert rec["known"]["anti_lock"] is True
+
+
+def test_without_profiles_nothing_is_passed(folder):
+    case = inverse.load_case(_write(folder, GOOD))
+    kw = case.reconstruct_kwargs()
+    assert case.profiles == {} and case.smoothness is None
+    assert "profiles" not in kw and "smoothness" not in kw and "anti_lock" not in kw["known"]
+    # smoothness absent: chosen by GCV in reconstruct, so not passed
+    case = inverse.load_case(_write(folder, HIST.replace("smoothness = 1.5\n", "")))
+    assert case.smoothness is None and "smoothness" not in case.reconstruct_kwargs()
+
+
+def test_profiles_as_a_subtable(folder):
+    text = GOOD + "\n[fit.profiles]\nsteering_wheel_angle = 4\n"
+    case = inverse.load_case(_write(folder, text))
+    assert case.profiles == {"steering_wheel_angle": 4}
+    bad = GOOD + "\n[fit.profiles]\nsteering_wheel_angle = 4\nbrake_torque_rear = 64\n"
+    _refused(folder, bad, "fit.profiles", "brake_torque_rear = 64", found="2..32")  # its line
+
+
+@pytest.mark.parametrize("old, new, key, needle, found", [
+    ("profiles = { brake_torque_front = 8, ", "profiles = { brake_torque_front = 40, ",
+     "fit.profiles", "profiles =", "2..32"),
+    ("profiles = { brake_torque_front = 8, ", "profiles = { brake_torque_front = 1, ",
+     "fit.profiles", "profiles =", "got 1"),
+    ("profiles = { brake_torque_front = 8, ", 'profiles = { brake_torque_front = "8", ',
+     "fit.profiles", "profiles =", "knot count"),
+    ("brake_torque_rear = 6 }", "brake_torque_rear = 6.0 }", "fit.profiles", "profiles =",
+     "6.0"),
+    ("profiles = { brake_torque_front = 8, ", "profiles = { ramp_time = 8, ", "fit.profiles",
+     "profiles =", "brake_torque_front, brake_torque_rear"),
+    ("profiles = { brake_torque_front = 8, brake_torque_rear = 6 }", "profiles = {}",
+     "fit.profiles", "profiles =", "e.g. profiles ="),
+    ("profiles = { brake_torque_front = 8, brake_torque_rear = 6 }",
+     'profiles = ["brake_torque_front"]', "fit.profiles", "profiles =", "a table"),
+    ("smoothness = 1.5", "smoothness = -1", "fit.smoothness", "smoothness =", ">= 0"),
+    ("smoothness = 1.5", "smoothness = nan", "fit.smoothness", "smoothness =", "finite"),
+    ("smoothness = 1.5", "smoothness = true", "fit.smoothness", "smoothness =", "true/false"),
+    ("smoothness = 1.5", 'smoothness = "1 m"', "fit.smoothness", "smoothness =",
+     "dimensionless"),
+    ("anti_lock = true", "anti_lock = 1", "known.anti_lock", "anti_lock =", "true or false"),
+    ("anti_lock = true", 'anti_lock = "yes"', "known.anti_lock", "anti_lock =",
+     "true or false"),
+])  # fmt: skip
+def test_bad_history_and_anti_lock_values(folder, old, new, key, needle, found):
+    assert old in HIST
+    _refused(folder, HIST.replace(old, new, 1), key, needle, found=found)
+
+
+def test_smoothness_needs_profiles(folder):
+    text = GOOD.replace("starts = 2", "starts = 2\nsmoothness = 1.0")
+    _refused(folder, text, "fit.smoothness", "smoothness =", found="needs fit.profiles")
+
+
+def test_every_history_problem_reported_at_once(folder):
+    text = HIST.replace("brake_torque_front = 8, brake_torque_rear = 6",
+                        "brake_torque_front = 99, brake = 8, brake_torque_rear = 0").replace(
+        "smoothness = 1.5", "smoothness = -2").replace("anti_lock = true", "anti_lock = 0")
+    path = _write(folder, text)
+    with pytest.raises(inverse.CaseError) as err:
+        inverse.load_case(path)
+    found = [(k, m) for k, _, m in err.value.problems]
+    assert [k for k, _ in found].count("fit.profiles") == 3, found
+    assert {"fit.smoothness", "known.anti_lock"} <= {k for k, _ in found}
+    msg = str(err.value)
+    assert "'brake'" in msg and "got 99" in msg and "got 0" in msg and "got -2" in msg
+
+
+def test_reconstruct_case_passes_profiles_and_anti_lock(folder, monkeypatch):
+    """reconstruct_case gives reconstruct the case's histories and switch, and records
+    them (no fit runs: reconstruct and the report writer are stand-ins)."""
+    import inverse._reconstruct as rec_mod
+    import inverse._report as rep_mod
+
+    seen = {}
+
+    def fake_reconstruct(obs, params, **kw):
+        seen["kw"] = kw
+        return "REC"
+
+    def fake_write_report(rec, out, **kw):
+        seen["report"] = kw
+
+    monkeypatch.setattr(rec_mod, "reconstruct", fake_reconstruct)
+    monkeypatch.setattr(rep_mod, "write_report", fake_write_report)
+    path = _write(folder, HIST)
+    assert inverse.reconstruct_case(path, plot=False) == "REC"
+    kw = seen["kw"]
+    assert kw["profiles"] == {"brake_torque_front": 8, "brake_torque_rear": 6}
+    assert kw["smoothness"] == 1.5 and kw["known"]["anti_lock"] is True
+    report = seen["report"]
+    assert report["command"] == f"twqd reconstruct {path}"  # the case file records them
+    assert report["case"]["profiles"] == kw["profiles"]
+    assert report["case"]["smoothness"] == 1.5 and report["case"]["known"]["anti_lock"]
+    # a Python override with no command-line form is named in the reproduce command
+    inverse.reconstruct_case(path, plot=False, profiles={"brake_torque_front": 4})
+    assert seen["kw"]["profiles"] == {"brake_torque_front": 4}
+    assert "profiles={'brake_torque_front': 4}" in seen["report"]["command"]
+
+
+def test_cli_case_route_passes_profiles_and_anti_lock(folder, monkeypatch, capsys):
+    from twqd_jax.cli import main
+
+    seen = {}
+
+    def fake_reconstruct(obs, params, **kw):
+        seen.update(kw)
+        raise ValueError("stand-in: no fit")
+
+    monkeypatch.setattr(inverse, "reconstruct", fake_reconstruct)
+    path = _write(folder, HIST)
+    assert main(["reconstruct", str(path), "--quiet", "--no-cache", "--starts", "1"]) == 2
+    assert "stand-in" in capsys.readouterr().err
+    assert seen["profiles"] == {"brake_torque_front": 8, "brake_torque_rear": 6}
+    assert seen["smoothness"] == 1.5 and seen["known"]["anti_lock"] is True
+    assert seen["n_starts"] == 1
+    # the options of the mark-file route are refused beside a case file, naming the key
+    assert main(["reconstruct", str(path), "--profile", "brake_torque_front=4",
+                 "--anti-lock"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "[fit] profiles" in err and "[known] anti_lock = true" in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_template_history_lines_uncommented_load(tmp_path):
+    """The template's commented profiles/smoothness/anti_lock lines, uncommented, load."""
+    lines = TEMPLATE.splitlines(keepends=True)
+    wanted = ("# profiles = ", "# smoothness = ", "# anti_lock = ")
+    assert all(sum(ln.startswith(w) for ln in lines) == 1 for w in wanted)
+    text = "".join(ln[2:] if ln.startswith(wanted) else ln for ln in lines)
+    (tmp_path / "case.toml").write_text(text)
+    shutil.copy(inverse.EXAMPLE_MARKS, tmp_path / "marks.csv")
+    case = inverse.load_case(tmp_path / "case.toml", check_out=False)
+    assert case.profiles == {"brake_torque_front": 8, "brake_torque_rear": 8}
+    assert case.smoothness == 1.0 and case.known["anti_lock"] is True
+    kw = case.reconstruct_kwargs()
+    assert kw["profiles"] == case.profiles and kw["known"]["anti_lock"] is True

@@ -20,8 +20,8 @@ def add_parser(subparsers):
     p = subparsers.add_parser(
         "case", help="case files: write a template to fill in",
         description="Case files hold a whole reconstruction case (marks, vehicle, road, "
-        "known values, priors, where the marks end, output folder); `twqd reconstruct "
-        "CASE.toml` runs one.",
+        "known values and anti-lock brakes, priors, input histories to fit, where the marks "
+        "end, output folder); `twqd reconstruct CASE.toml` runs one.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Example:\n  twqd case init my-case && $EDITOR my-case/case.toml && "
         "twqd reconstruct my-case/case.toml\nExit status: 0 written; 2 bad usage or the "

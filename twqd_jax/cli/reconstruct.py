@@ -51,6 +51,9 @@ so); 2 bad usage or input (nothing computed, nothing written).
 
 CASE_OPTIONS = ("out", "starts", "seed", "no_profile", "no_plot", "no_cache", "quiet", "units")
 """The options that may stand beside a case file (they override its values)."""
+CASE_KEYS = {"--profile": "[fit] profiles = { brake_torque_front = 8, ... }",
+             "--anti-lock": "[known] anti_lock = true"}
+"""Where a case file takes the options that have no obvious key of the same name."""
 DEFAULT_OUT = "twqd-reconstruct"
 DEFAULT_STARTS, DEFAULT_SEED = 8, 0
 
@@ -343,10 +346,12 @@ def _prepare_case(args, say):
     """The same for the case-file route: the file checked, the allowed overrides applied."""
     mixed = [opt for dest, opt in _given(args) if dest not in CASE_OPTIONS]
     if mixed:
+        where = [CASE_KEYS[o] for o in mixed if o in CASE_KEYS]
         raise ValueError(f"{', '.join(mixed)} cannot be given beside a case file "
                          f"({args.marks}): put {'it' if len(mixed) == 1 else 'them'} in the "
-                         "case file; beside it only --out, --starts, --seed, --no-profile, "
-                         "--no-plot, --no-cache, --quiet and --units")  # fmt: skip
+                         f"case file{' (' + '; '.join(where) + ')' if where else ''}; beside "
+                         "it only --out, --starts, --seed, --no-profile, --no-plot, "
+                         "--no-cache, --quiet and --units")  # fmt: skip
     case = inverse.load_case(args.marks, check_out=args.out is None)
     kwargs = case.reconstruct_kwargs()
     if args.starts is not None:
