@@ -157,18 +157,17 @@ def test_stop_estimate_of_a_history_is_longer_and_batches():
     assert est.shape == (2,) and est[1] > est[0]
 
 
-@pytest.mark.parametrize("tool", ["sweep", "sensitivity", "tornado_table"])
+@pytest.mark.parametrize("tool", ["sensitivity", "tornado_table"])
 @pytest.mark.parametrize("kind", ["profile", "anti_lock"])
 def test_constant_input_tools_refuse_histories_and_abs_by_name(tool, kind):
-    """Sweeps, sensitivities and the tornado table take constant inputs without ABS: a
-    Profile or anti_lock=True is refused before anything runs, naming the tool and what
-    to use instead."""
+    """Sensitivities and the tornado table take constant inputs without ABS: a Profile or
+    anti_lock=True is refused before anything runs, naming the tool and what to use
+    instead. (Sweeps take both: tests/test_sweep.py.)"""
     if kind == "profile":
         man = tj.Maneuver(20.0, -1.5, tj.Profile([0.0, 1.0], [700.0, 300.0]), 450.0)
     else:
         man = tj.Maneuver(20.0, -1.5, 700.0, 450.0, anti_lock=True)
     call = {
-        "sweep": lambda: tj.sweep(tj.default_params(), man),
         "sensitivity": lambda: tj.sensitivity(tj.default_params(), man, wrt=("v0",),
                                               outputs=("stopping_distance",)),
         "tornado_table": lambda: tj.tornado_table(tj.default_params(), man),

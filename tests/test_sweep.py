@@ -431,3 +431,127 @@ def test_research_formats_name_the_extra_when_missing(case, monkeypatch):
     monkeypatch.delitem(sys.modules, "pandas", raising=False)
     with pytest.raises(ImportError, match=r"twqd-jax\[research\]"):
         case[2].to_pandas()
+
+
+# ---------------------------------------------------------------------------------------
+# input histories (tj.Profile) and anti_lock in sweeps
+# ---------------------------------------------------------------------------------------
+# The sweep's work queue and vmap(simulate) run the same step on the same inputs; they
+# differ in the loop (while-loop segments against blocks of a scan) and in XLA's fusion,
+# which may reorder a few float64 sums: agreement to rounding (measured ≤ 2e-13 relative
+# on these cases), checked at RTOL.
+def _vmapped_simulate(params, man):
+    sim = jax.vmap(lambda m: tj.simulate(params, m, dt=DT, duration=DURATION))
+    return sim(man)
+
+
+def _compare_with_trajectories(res, traj):
+    s = res.summary
+    np.testing.assert_allclose(s.stopping_distance, traj.stopping_distance, rtol=RTOL)
+    np.testing.assert_allclose(s.stop_time, traj.stop_time, rtol=RTOL)
+    np.testing.assert_allclose(s.total_wear, traj.wear[:, -1], rtol=RTOL)
+    assert s.finite.all() and s.stopped.all()
+    np.testing.assert_array_equal(s.stopped, traj.stopped)
+
+
+def test_sweep_of_a_profile_batch_equals_vmap_of_simulate():
+    """One brake history per scenario (values and times (N, k)), a steering history
+    shared by all (k,), 2 slots for 3 scenarios (a slot refilled): each scenario as
+    vmap(simulate) of the same Profiles; the table gives the level and every knot."""
+    params = tj.default_params()
+    times = np.array([[0.0, 0.2, 1.0, 1.5], [0.0, 0.4, 0.8, 2.0], [0.0, 0.1, 0.6, 1.2]])
+    values = np.array([[0.0, 900.0, 900.0, 500.0], [0.0, 1400.0, 700.0, 700.0],
+                       [200.0, 600.0, 1100.0, 1100.0]])  # fmt: skip
+    steer = tj.Profile([0.0, 0.5, 1.0], [0.0, -1.5, -0.5])
+    man = tj.Maneuver(np.array([9.0, 11.0, 10.0]), steer, tj.Profile(times, values), 450.0,
+                      ramp_time=0.0)  # fmt: skip
+    res = sweep(params, man, dt=DT, duration=DURATION, batch_size=2)
+    batched = man.replace(steering_wheel_angle=tj.Profile(np.tile(steer.times, (3, 1)),
+                                                          np.tile(steer.values, (3, 1))),
+                          brake_torque_rear=np.full(3, 450.0), ramp_time=np.zeros(3))  # fmt: skip
+    _compare_with_trajectories(res, _vmapped_simulate(params, batched))
+    cols = res.inputs
+    np.testing.assert_array_equal(cols["brake_torque_front"], [900.0, 1400.0, 1100.0])
+    np.testing.assert_array_equal(cols["steering_wheel_angle"], [-1.5] * 3)  # signed level
+    for j in range(4):
+        np.testing.assert_array_equal(cols[f"brake_torque_front[{j}]"], values[:, j])
+        np.testing.assert_array_equal(cols[f"brake_torque_front.times[{j}]"], times[:, j])
+    units = res.column_units()
+    assert units["brake_torque_front[2]"] == "N m" and units["brake_torque_front.times[2]"] == "s"
+    assert units["steering_wheel_angle[1]"] == "rad" and "anti_lock" not in cols
+
+
+def test_sweep_with_anti_lock_equals_simulate_with_abs(tmp_path):
+    """A grid over v0 and the level of a shared brake history with ABS: the design scales
+    the history (its largest value becomes the number), every scenario of the work queue
+    equals vmap(simulate) with ABS; ABS series survive a part file; the grid stays a grid."""
+    import dataclasses
+
+    params = tj.default_params()
+    press = tj.Profile([0.0, 0.3, 1.0, 1.5], [0.0, 3000.0, 3000.0, 1500.0])
+    base = tj.Maneuver(12.0, 0.0, press, press, ramp_time=0.0, anti_lock=True)
+    man = grid(base=base, v0=[10.0, 13.0], brake_torque_front=[1500.0, 3000.0])
+    assert man.anti_lock and man.brake_torque_rear.values.shape == (4,)  # not varied: shared
+    np.testing.assert_array_equal(man.brake_torque_rear.values, press.values)
+    np.testing.assert_array_equal(man.brake_torque_front.values[:2],
+                                  [[0.0, 1500.0, 1500.0, 750.0], [0.0, 3000.0, 3000.0, 1500.0]])
+    res = sweep(params, man, dt=DT, duration=DURATION, batch_size=2)  # slots refilled
+    tile = lambda x: np.tile(x, (4, 1))  # noqa: E731  (vmap maps every leaf)
+    sim = man.replace(brake_torque_front=tj.Profile(tile(press.times),
+                                                    man.brake_torque_front.values),
+                      brake_torque_rear=tj.Profile(tile(press.times), tile(press.values)),
+                      steering_wheel_angle=np.zeros(4), ramp_time=np.zeros(4))  # fmt: skip
+    traj = _vmapped_simulate(params, sim)
+    _compare_with_trajectories(res, traj)
+    # the case exercises the controller: the applied torque falls well below the demand
+    assert np.min(traj.brake_torque[1, 100:300, 0]) < 0.8 * 3000.0
+    assert res.anti_lock and res.inputs["anti_lock"].all()
+    np.testing.assert_array_equal(res.inputs["brake_torque_front"], [1500.0, 3000.0] * 2)
+    assert list(res.grid_axes()) == ["v0", "brake_torque_front"]
+    np.testing.assert_array_equal(res.grid_axes()["brake_torque_front"], [1500.0, 3000.0])
+    # a part file with ABS series (the state's anti-lock leaf) reads back
+    with_series = dataclasses.replace(res, series=jax.tree_util.tree_map(np.asarray, traj))
+    with_series.save(tmp_path)
+    back = tj.SweepResult.load(tmp_path)
+    assert back.anti_lock and back.design_id == res.design_id
+    assert back.series.final.abs_release.shape == (4, 4)
+    for a, b in zip(jax.tree_util.tree_leaves(back.series),
+                    jax.tree_util.tree_leaves(with_series.series)):  # fmt: skip
+        np.testing.assert_array_equal(a, b)
+    if _has("xarray"):
+        ds = res.to_xarray()
+        assert dict(ds.sizes) == {"v0": 2, "brake_torque_front": 2}
+        assert ds["brake_torque_front[3]"].dims == ("v0", "brake_torque_front")
+        assert ds["brake_torque_front[3]"].sel(v0=13.0, brake_torque_front=1500.0).item() == 750.0
+
+
+def _has(module):
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
+
+
+def test_profile_sweep_refusals_name_the_argument():
+    """What a design or a sweep cannot read is refused before anything runs, naming the
+    argument and what is allowed; sensitivities still take constants only."""
+    params = tj.default_params()
+    zero = tj.Profile([0.0, 1.0], [0.0, 0.0])
+    with pytest.raises(ValueError, match=r"base\.brake_torque_front is 0 at every knot"):
+        grid(base=tj.Maneuver(10.0, 0.0, zero, 450.0), brake_torque_front=[500.0, 900.0])
+    two = tj.Profile([0.0, 1.0], [[0.0, 900.0], [0.0, 500.0]])
+    with pytest.raises(ValueError, match=r"base\.brake_torque_rear: a design shares or scales "
+                                         r"one Profile .*\(k,\)"):  # fmt: skip
+        grid(base=tj.Maneuver(10.0, 0.0, 700.0, two), v0=[9.0, 10.0])
+    cube = tj.Profile([0.0, 1.0], np.full((2, 1, 2), 500.0))
+    with pytest.raises(ValueError, match=r"maneuvers\.brake_torque_front\.values must be \(k,\)"
+                                         r".*or \(N, k\)"):  # fmt: skip
+        sweep(params, tj.Maneuver(10.0, 0.0, cube, 450.0), dt=DT, duration=1.0)
+    with pytest.raises(ValueError, match="same length"):
+        sweep(params, tj.Maneuver(np.array([9.0, 10.0, 11.0]), 0.0, two, 450.0), dt=DT,
+              duration=1.0)  # fmt: skip
+    with pytest.raises(ValueError, match=r"maneuver\.brake_torque_rear\.values must be in"):
+        sweep(params, tj.Maneuver(10.0, 0.0, 700.0, tj.Profile([0.0, 1.0], [0.0, -5.0])),
+              dt=DT, duration=1.0)  # fmt: skip
+    with pytest.raises(ValueError, match="sensitivity takes constant inputs without ABS"):
+        tj.sensitivity(params, tj.Maneuver(20.0, 0.0, 700.0, 450.0, anti_lock=True),
+                       wrt=("v0",), outputs=("stopping_distance",))  # fmt: skip

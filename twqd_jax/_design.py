@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._inputs import Profile
 from ._maneuver import MANEUVER_FIELDS, REFERENCE_MANEUVER, Maneuver
 from ._pytree import field_names
 
@@ -106,21 +107,62 @@ def stack_params(param_list):
     return jax.tree_util.tree_map(stack, *param_list)
 
 
-def _maneuver_from_columns(cols: dict, base, n: int) -> Maneuver:
-    base = (
-        dict(REFERENCE_MANEUVER)
-        if base is None
-        else (
-            {f: getattr(base, f) for f in MANEUVER_FIELDS}
-            if isinstance(base, Maneuver)
-            else dict(base)
+def profile_level(values) -> np.ndarray:
+    """The level of a history: its knot value of largest magnitude, sign kept (the first
+    such knot), along the last axis of ``values`` [the field's unit] — what a design's
+    number for a :class:`~twqd_jax.Profile` field sets (:func:`grid`), and what a sweep's
+    table reports in that field's column. For a constant input the constant itself."""
+    v = np.asarray(values)
+    i = np.argmax(np.abs(v), axis=-1)
+    return np.take_along_axis(v, i[..., None], axis=-1)[..., 0]
+
+
+def _profile_column(name: str, profile: Profile, levels, n: int) -> Profile:
+    """The field ``name`` of a design whose base is ``profile``: the Profile itself
+    (shared by every scenario) when the design does not vary the field, else one history
+    per scenario, the base's shape at each level of ``levels`` (N,) [the field's unit]:
+    values_i = (base values / base level) · level_i, the times the base's."""
+    times = np.asarray(profile.times, dtype=float)
+    values = np.asarray(profile.values, dtype=float)
+    if times.ndim != 1 or values.ndim != 1 or times.shape != values.shape:
+        raise ValueError(
+            f"base.{name}: a design shares or scales one Profile (times and values of "
+            f"shape (k,)), got times {times.shape} and values {values.shape}; to run one "
+            f"history per scenario pass a batch of Profiles (values (N, k)) to sweep directly"
         )
-    )
+    if levels is None:
+        return Profile(times, values)
+    ref = float(profile_level(values))
+    if ref == 0.0:
+        raise ValueError(
+            f"{name}: a design number for a Profile field sets the history's level (its "
+            f"value of largest magnitude), but base.{name} is 0 at every knot, so it has no "
+            f"shape to scale; give base.{name} a nonzero history, or pass a batch of "
+            f"Profiles (values (N, k)) to sweep directly"
+        )
+    shape = values / ref  # exactly 1 at the level's knot: each row's level is its number
+    lv = np.broadcast_to(np.asarray(levels, dtype=float), (n,))
+    return Profile(times, lv[:, None] * shape[None, :])
+
+
+def _maneuver_from_columns(cols: dict, base, n: int) -> Maneuver:
+    anti_lock = False
+    if base is None:
+        base = dict(REFERENCE_MANEUVER)
+    elif isinstance(base, Maneuver):
+        anti_lock = base.anti_lock
+        base = {f: getattr(base, f) for f in MANEUVER_FIELDS}
+    else:
+        base = dict(base)
+        anti_lock = base.pop("anti_lock", False)
     fields = {}
     for f in MANEUVER_FIELDS:
+        if isinstance(base[f], Profile):
+            fields[f] = _profile_column(f, base[f], cols.get(f), n)
+            continue
         x = np.asarray(cols[f], dtype=float) if f in cols else np.asarray(base[f], dtype=float)
         fields[f] = np.broadcast_to(x, (n,)).copy()
-    return Maneuver(**fields)
+    return Maneuver(**fields, anti_lock=anti_lock)
 
 
 def _split_design(cols: dict, params, base, n):
@@ -143,7 +185,16 @@ def grid(*, base=None, params=None, **axes):
 
     Args:
         base: values of the fields not varied (a Maneuver or dict); default the paper's
-            reference case 20 m/s, −1.5 rad, 700/450 N m, 0.15 s ramp.
+            reference case 20 m/s, −1.5 rad, 700/450 N m, 0.15 s ramp. Its
+            ``anti_lock`` is kept (every scenario runs with or without ABS). A field of
+            the base may be one :class:`~twqd_jax.Profile` (times and values (k,)): not
+            varied, every scenario shares that history; varied, an axis value is the
+            history's *level* — the base's shape scaled so that its knot value of largest
+            magnitude (sign kept, :func:`profile_level`) equals the number, in the
+            field's unit (``base`` peaking at 3000 N m and ``brake_torque_front=[1500.0,
+            3000.0]`` give that history at half and full pressure; a base whose level is
+            1 makes the number a plain multiplier). A base Profile that is 0 at every
+            knot cannot be scaled (ValueError).
         params: pass a :class:`~twqd_jax.Params` to also vary parameter leaves named by
             path (``**{"road.mu_scale": [0.8, 1.0]}``); the result is then
             ``(batched params, batched maneuver)``.
@@ -151,7 +202,8 @@ def grid(*, base=None, params=None, **axes):
             The first axis varies slowest (like ``itertools.product``).
 
     Returns:
-        Maneuver with every field of shape (N,), N = product of the axis lengths; or
+        Maneuver with every field of shape (N,), N = product of the axis lengths (a
+        varied Profile field: values (N, k), times (k,); a shared one as given); or
         ``(Params, Maneuver)`` when ``params`` is given.
 
     Example:
@@ -187,7 +239,8 @@ def random_design(
             each axis split into n equal strata, one point per stratum, strata shuffled
             independently per axis).
         seed: RNG seed; the same seed gives the same design.
-        base, params: as in :func:`grid`.
+        base, params: as in :func:`grid` (a bound of a field whose base is a Profile
+            bounds the history's level).
 
     Returns:
         Maneuver with fields of shape (n,), or ``(Params, Maneuver)`` with ``params``.

@@ -109,9 +109,10 @@ def check_maneuver(maneuver, *, constant_for=None) -> None:
     left to the run's status.
 
     ``constant_for``: the name of a tool that takes constant inputs without ABS only
-    (sweeps, sensitivities, calibration: their designs and derivatives are per field
-    value); a :class:`~twqd_jax.Profile` or ``anti_lock=True`` is then refused, naming
-    the tool and what to use instead (``jax.vmap`` of :func:`~twqd_jax.simulate`)."""
+    (sensitivities, the tornado table, calibration: their derivatives and ±10% steps are
+    per field value); a :class:`~twqd_jax.Profile` or ``anti_lock=True`` is then
+    refused, naming the tool and what to use instead (``jax.vmap`` of
+    :func:`~twqd_jax.simulate`). :func:`~twqd_jax.sweep` takes both and does not pass it."""
     if not isinstance(maneuver, Maneuver):
         raise ValueError(f"maneuver must be a twqd_jax.Maneuver, got {type(maneuver).__name__}")
     if not isinstance(maneuver.anti_lock, (bool, np.bool_)):
@@ -121,8 +122,8 @@ def check_maneuver(maneuver, *, constant_for=None) -> None:
         if given or maneuver.anti_lock:
             what = (f"a Profile for {', '.join(given)}" if given else "anti_lock=True")
             raise ValueError(f"{constant_for} takes constant inputs without ABS; got {what} "
-                             f"(simulate such manoeuvres with twqd_jax.simulate, batched "
-                             f"with jax.vmap)")  # fmt: skip
+                             f"(run such manoeuvres with twqd_jax.sweep, or "
+                             f"twqd_jax.simulate batched with jax.vmap)")  # fmt: skip
     for name, info in MANEUVER_TABLE.items():
         x = getattr(maneuver, name)
         if isinstance(x, Profile):

@@ -17,6 +17,11 @@ compiled segment function serves the whole sweep, and a slow scenario holds only
 slot, not a whole chunk. ``full_series=True`` returns every time series as a batched
 :class:`~twqd_jax.Trajectory` instead (memory ∝ steps × scenarios; memory-bounded chunks).
 
+The steering-wheel angle and brake torques may be :class:`~twqd_jax.Profile` histories
+(shared, or one per scenario with the same knot count) and ``anti_lock=True`` runs every
+scenario with ABS (docs/model.md §9.6, "Input histories and ABS"); the knots travel in a
+slot's input row like any other field.
+
 A scenario whose integration produces a non-finite value is flagged (``finite`` is
 False) and kept out of the reductions of :meth:`SweepResult.describe`; the other
 scenarios are unaffected, because scenarios never interact.
@@ -41,9 +46,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._design import get_leaf, leaf_paths
+from ._design import get_leaf, leaf_paths, profile_level
 from ._distributed import arranged_cpu_devices, design_id, process_share
 from ._friction import build_friction_table
+from ._inputs import Profile
 from ._integrate import run_steps
 from ._maneuver import MANEUVER_FIELDS, Maneuver, check_maneuver
 from ._simulate import (
@@ -140,7 +146,7 @@ def summary_run(params, maneuver, table, dt, n_steps: int, *, axis_name=None) ->
     Returns:
         :class:`ScenarioSummary`.
     """
-    s0 = initial_state(params, maneuver.v0)
+    s0 = initial_state(params, maneuver.v0, anti_lock=maneuver.anti_lock)
     final, acc, _, _ = run_steps(
         model_step(maneuver, params, table), s0, n_steps, dt, moving=still_moving,
         reduce=_acc_update, acc0=_acc_init(s0), axis_name=axis_name,
@@ -151,8 +157,9 @@ def summary_run(params, maneuver, table, dt, n_steps: int, *, axis_name=None) ->
 
 def start_carry(params, maneuver):
     """The carry of a scenario before its first step: (initial state, zero running maxima,
-    steps done = 0) — the ``carry`` :func:`segment_run` starts a ``fresh`` slot from."""
-    s0 = initial_state(params, maneuver.v0)
+    steps done = 0) — the ``carry`` :func:`segment_run` starts a ``fresh`` slot from
+    (with ``maneuver.anti_lock`` the state holds the modulator's, 0 N m)."""
+    s0 = initial_state(params, maneuver.v0, anti_lock=maneuver.anti_lock)
     return s0, _acc_init(s0), jnp.zeros_like(s0.u)
 
 
@@ -218,6 +225,92 @@ def _batch_size_of(tree, where: str) -> set:
     return sizes
 
 
+def _maneuver_batch_sizes(maneuver) -> set:
+    """The batch lengths of a manoeuvre's fields: a number (0-d) or (N,) per field; a
+    :class:`~twqd_jax.Profile`'s times and values each (k,) (shared by every scenario)
+    or (N, k) (one history per scenario)."""
+    sizes = set()
+    for f in MANEUVER_FIELDS:
+        x = getattr(maneuver, f)
+        if not isinstance(x, Profile):
+            sizes |= _batch_size_of(x, f"maneuvers.{f}")
+            continue
+        for leaf in ("times", "values"):
+            shape = np.shape(getattr(x, leaf))
+            if len(shape) not in (1, 2):
+                raise ValueError(
+                    f"maneuvers.{f}.{leaf} must be (k,) knots shared by every scenario or "
+                    f"(N, k), one history per scenario; got shape {shape}"
+                )
+            if len(shape) == 2:
+                sizes.add(int(shape[0]))
+    return sizes
+
+
+def _maneuver_batch(maneuver, n: int, dtype) -> Maneuver:
+    """The manoeuvre with every field broadcast to the batch (host arrays): numbers to
+    (N,), a Profile's times and values to (N, k); ``anti_lock`` kept."""
+    fields = {}
+    for f in MANEUVER_FIELDS:
+        x = getattr(maneuver, f)
+        if isinstance(x, Profile):
+            k = np.shape(x.values)[-1]
+            fields[f] = Profile(np.broadcast_to(np.asarray(x.times, dtype=dtype), (n, k)),
+                                np.broadcast_to(np.asarray(x.values, dtype=dtype), (n, k)))
+        else:
+            fields[f] = np.broadcast_to(np.asarray(x, dtype=dtype), (n,))
+    return Maneuver(**fields, anti_lock=bool(maneuver.anti_lock))
+
+
+def _maneuver_layout(maneuver) -> tuple:
+    """The static structure of a batched manoeuvre for the compiled segment function:
+    (which fields are Profiles, anti_lock)."""
+    return (tuple(isinstance(getattr(maneuver, f), Profile) for f in MANEUVER_FIELDS),
+            bool(maneuver.anti_lock))
+
+
+def _maneuver_columns(maneuver) -> list:
+    """The batched manoeuvre's per-scenario arrays in field order: a number's (N,), a
+    Profile's times then values (N, k) (the inverse of :func:`_maneuver_of`)."""
+    cols = []
+    for f in MANEUVER_FIELDS:
+        x = getattr(maneuver, f)
+        cols += [x.times, x.values] if isinstance(x, Profile) else [x]
+    return [np.asarray(c) for c in cols]
+
+
+def _maneuver_of(pieces, layout) -> Maneuver:
+    """One scenario's :class:`~twqd_jax.Maneuver` from its pieces in the order of
+    :func:`_maneuver_columns` and the ``layout`` of :func:`_maneuver_layout`."""
+    profiles, anti_lock = layout
+    it = iter(pieces)
+    fields = [Profile(next(it), next(it)) if p else next(it) for p in profiles]
+    return Maneuver(*fields, anti_lock=anti_lock)
+
+
+def input_columns(maneuver) -> dict:
+    """The table columns of a batched manoeuvre (N scenarios; :attr:`SweepResult.inputs`).
+
+    Every field by name, (N,) in its unit: a number as it is, a
+    :class:`~twqd_jax.Profile` its level (:func:`~twqd_jax._design.profile_level`: the
+    knot value of largest magnitude, sign kept) followed by its knots, ``name[j]`` (the
+    value at knot j, the field's unit) and ``name.times[j]`` (the time of knot j, s),
+    j = 0 … k−1; with ``anti_lock`` a column ``anti_lock`` (True in every row)."""
+    cols = {}
+    for f in MANEUVER_FIELDS:
+        x = getattr(maneuver, f)
+        if not isinstance(x, Profile):
+            cols[f] = np.asarray(x)
+            continue
+        t, v = np.asarray(x.times), np.asarray(x.values)
+        cols[f] = profile_level(v)
+        cols.update({f"{f}[{j}]": v[:, j] for j in range(v.shape[1])})
+        cols.update({f"{f}.times[{j}]": t[:, j] for j in range(t.shape[1])})
+    if maneuver.anti_lock:
+        cols["anti_lock"] = np.ones(np.shape(cols[MANEUVER_FIELDS[0]]), bool)
+    return cols
+
+
 def _batched_paths(params) -> list[str]:
     return [p for p in leaf_paths(params) if np.ndim(get_leaf(params, p)) == 1]
 
@@ -256,11 +349,14 @@ def _summary_shapes(params, flags, man_np):
 
 
 @functools.lru_cache(maxsize=64)
-def _segment_fn(treedef, batched_flags, table_layout, in_shapes, n_steps: int, mesh=None):
+def _segment_fn(treedef, batched_flags, table_layout, in_shapes, n_steps: int, mesh=None,
+                man_layout=((False,) * len(MANEUVER_FIELDS), False)):
     """Jitted vmapped :func:`segment_run` over the slots (cached per structure).
 
     Every per-slot input travels in one (slots, C) array, one row per slot: the manoeuvre
-    fields, the batched parameter leaves, the slot's friction table when tables are per
+    fields (a Profile's times and values, ``man_layout`` of :func:`_maneuver_layout`
+    saying which fields are Profiles and whether the run has ABS), the batched parameter
+    leaves, the slot's friction table when tables are per
     scenario (``table_layout`` = its tree structure and leaf shapes; None: one shared
     table, the friction scale per scenario), then ``fresh`` and ``active`` (0/1); every
     output but the carry comes back in one (slots, S) array (the summary fields raveled,
@@ -271,11 +367,12 @@ def _segment_fn(treedef, batched_flags, table_layout, in_shapes, n_steps: int, m
     """
     from jax.sharding import PartitionSpec as P
 
-    n_m, n_b = len(MANEUVER_FIELDS), sum(batched_flags)
+    n_m = len(MANEUVER_FIELDS) + sum(man_layout[0])  # a Profile takes two pieces
+    n_b = sum(batched_flags)
 
     def one(fixed, table_shared, dt, carry, x, seg_len):
         pieces = _unpack(x, in_shapes)
-        maneuver = Maneuver(*pieces[:n_m])
+        maneuver = _maneuver_of(pieces[:n_m], man_layout)
         batched, fixed = iter(pieces[n_m : n_m + n_b]), iter(fixed)
         params = jax.tree_util.tree_unflatten(
             treedef, [next(batched) if b else next(fixed) for b in batched_flags]
@@ -399,7 +496,16 @@ def sweep(
             (see :func:`with_leaves`, :func:`stack_params`); leaves that enter the friction
             table (road roughness, rubber modulus) then build one table per scenario.
         maneuvers: :class:`~twqd_jax.Maneuver` whose fields are scalars or (N,) arrays
-            (see :func:`grid`, :func:`random_design`).
+            (see :func:`grid`, :func:`random_design`). The steering-wheel angle and the
+            brake torques may each be a :class:`~twqd_jax.Profile` (docs/model.md §4.10):
+            with times and values (k,) one history shared by every scenario; with values
+            (N, k) and times (k,) or (N, k) one history per scenario (the same knot count
+            k for all; batch Profiles of different knot counts in separate sweeps). A
+            design varies a Profile field by its level (:func:`grid` with a Profile
+            ``base``). ``anti_lock=True`` runs every scenario with the ABS controller
+            (§4.11; a static switch, one value per sweep). The table
+            (:attr:`SweepResult.inputs`) gives a Profile field's level and its knots
+            (``name[j]``, ``name.times[j]``) and, with ABS, an ``anti_lock`` column.
         dt: RK4 step [s], in (0, 0.01]; default :data:`~twqd_jax.DEFAULT_DT` (5 ms).
         outputs: names of :class:`ScenarioSummary` fields to return (default all); the
             flags ``finite``, ``spun``, ``stopped`` are always returned.
@@ -422,7 +528,8 @@ def sweep(
         :class:`SweepResult` (host NumPy arrays, input order).
 
     Raises:
-        ValueError: inconsistent batch sizes, an out-of-range manoeuvre value, a bad
+        ValueError: inconsistent batch sizes, an out-of-range manoeuvre value or a
+            malformed Profile (a leaf of more than two axes), a bad
             ``dt``/``duration``/``outputs``/``batch_size``.
 
     Example:
@@ -434,7 +541,7 @@ def sweep(
     t_start = time.perf_counter()
     if not isinstance(maneuvers, Maneuver):
         raise ValueError(f"maneuvers must be a twqd_jax.Maneuver, got {type(maneuvers).__name__}")
-    check_maneuver(maneuvers, constant_for="sweep")
+    check_maneuver(maneuvers)
     check_dt(dt)
     if outputs is None:
         outputs = SUMMARY_FIELDS
@@ -442,7 +549,7 @@ def sweep(
     bad = [o for o in outputs if o not in SUMMARY_FIELDS]
     if bad:
         raise ValueError(f"outputs: unknown name(s) {bad}; choose from {', '.join(SUMMARY_FIELDS)}")
-    sizes = _batch_size_of(maneuvers, "maneuvers") | _batch_size_of(params, "params")
+    sizes = _maneuver_batch_sizes(maneuvers) | _batch_size_of(params, "params")
     if len(sizes) > 1:
         raise ValueError(
             f"every batched manoeuvre field and parameter leaf must have the same "
@@ -452,12 +559,7 @@ def sweep(
     if batch_size is not None and (int(batch_size) != batch_size or int(batch_size) < 1):
         raise ValueError(f"batch_size must be a positive integer (≥ 1), got {batch_size}")
     dtype = jnp.result_type(params.vehicle.m)
-    man_np = Maneuver(
-        **{
-            f: np.broadcast_to(np.asarray(getattr(maneuvers, f), dtype=dtype), (n,))
-            for f in MANEUVER_FIELDS
-        }
-    )
+    man_np = _maneuver_batch(maneuvers, n, dtype)
     if duration is None:
         duration = horizon(params, man_np)
     n_steps = n_steps_for(duration, dt)
@@ -472,7 +574,7 @@ def sweep(
     shared_table = not any(
         p not in TABLE_FREE for p in batched if p.split(".")[0] in ("road", "rubber")
     )
-    inputs = {f: np.asarray(getattr(man_np, f)) for f in MANEUVER_FIELDS}
+    inputs = input_columns(man_np)
     for p in batched:
         inputs[p] = np.asarray(get_leaf(params, p))
     structure = np.frombuffer(str(treedef).encode(), np.uint8)  # the friction model too
@@ -611,7 +713,7 @@ def _run_queue(params, flags, treedef, man_np, shared_table, todo, ids, n_steps,
     p_leaves = jax.tree_util.tree_leaves(params)
 
     # the per-scenario inputs of every scenario to run as one host matrix, a row per id
-    cols = [np.asarray(getattr(man_np, f))[ids] for f in MANEUVER_FIELDS]
+    cols = [c[ids] for c in _maneuver_columns(man_np)]
     cols += [np.asarray(x)[ids] for x, b in zip(p_leaves, flags) if b]
     table_shared, table_layout = None, None
     if shared_table:
@@ -626,7 +728,8 @@ def _run_queue(params, flags, treedef, man_np, shared_table, todo, ids, n_steps,
     in_shapes = tuple(tuple(c.shape[1:]) for c in cols) + ((), ())  # + fresh, active
     design = np.concatenate([c.reshape(ids.size, -1).astype(dtype) for c in cols], axis=1)
     fixed = _put(mesh, [x for x, b in zip(p_leaves, flags) if not b], False)
-    fn = _segment_fn(treedef, flags, table_layout, in_shapes, n_steps, mesh)
+    fn = _segment_fn(treedef, flags, table_layout, in_shapes, n_steps, mesh,
+                     _maneuver_layout(man_np))
     out_shapes = _summary_shapes(params, flags, man_np)
 
     # the carry before any segment: the start carry of the first scenario in every slot

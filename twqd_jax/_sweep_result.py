@@ -16,6 +16,7 @@ import glob
 import json
 import math
 import os
+import re
 
 import jax
 import numpy as np
@@ -25,6 +26,16 @@ from ._summary import FLAG_FIELDS, OUTPUT_UNITS, SUMMARY_FIELDS, ScenarioSummary
 from ._units import KG_TO_MG
 
 __all__ = ["SweepResult", "ScenarioSummary", "read_sweep_parquet"]
+
+_KNOT_COLUMN = re.compile(r"^(\w+?)(\.times)?\[(\d+)\]$")
+
+
+def knot_column(name: str):
+    """``(field, is_time, j)`` for a column of a Profile's knot j (``"brake_torque_front[2]"``:
+    its value; ``"brake_torque_front.times[2]"``: its time), else None."""
+    m = _KNOT_COLUMN.match(name)
+    return None if m is None else (m.group(1), m.group(2) is not None, int(m.group(3)))
+
 
 PARQUET_METADATA_KEY = b"twqd"
 """Key of the JSON metadata (:meth:`SweepResult.metadata`) in a Parquet file's schema."""
@@ -49,7 +60,11 @@ class SweepResult:
 
     Attributes:
         inputs: dict of the varied inputs, each (N,): every Maneuver field, and each batched
-            parameter leaf by path (``"road.mu_scale"``), SI units.
+            parameter leaf by path (``"road.mu_scale"``), SI units. A field given as a
+            :class:`~twqd_jax.Profile` is its level (the knot value of largest magnitude,
+            sign kept) followed by its knots: ``name[j]`` the value at knot j (the field's
+            unit) and ``name.times[j]`` its time [s]; a sweep with ABS has a column
+            ``anti_lock`` (True in every row).
         summary: :class:`ScenarioSummary` of NumPy arrays (N, …); fields not requested by
             ``outputs`` are ``None``.
         series: batched :class:`~twqd_jax.Trajectory` (N, n_t, …) with ``full_series``,
@@ -83,6 +98,12 @@ class SweepResult:
 
     def __len__(self) -> int:
         return int(self.summary.finite.shape[0])
+
+    @property
+    def anti_lock(self) -> bool:
+        """Whether the scenarios ran with the anti-lock controller (a sweep's static
+        switch: all or none)."""
+        return "anti_lock" in self.inputs and bool(np.all(self.inputs["anti_lock"]))
 
     @property
     def valid(self) -> np.ndarray:
@@ -153,8 +174,11 @@ class SweepResult:
 
         units = {}
         for k in self.inputs:
+            knot = knot_column(k)
             if k in MANEUVER_TABLE:
                 units[k] = MANEUVER_TABLE[k].unit
+            elif knot is not None and knot[0] in MANEUVER_TABLE:
+                units[k] = "s" if knot[1] else MANEUVER_TABLE[knot[0]].unit
             elif "." in k and k.split(".")[0] in PARAM_INFO:
                 g, leaf = k.split(".", 1)
                 info = PARAM_INFO[g].get(leaf)
@@ -173,8 +197,10 @@ class SweepResult:
     def grid_axes(self) -> dict:
         """The axes of a Cartesian grid design, slowest first (as :func:`~twqd_jax.grid`
         orders them), name → values; ``{}`` when the rows are not a complete grid in that
-        order (a random design, a part, a filtered result)."""
-        names = self.varied()
+        order (a random design, a part, a filtered result). A Profile's knot columns are
+        never axes (its level column is the one a design varies); where they vary they
+        are per-cell coordinates of :meth:`to_xarray`."""
+        names = [k for k in self.varied() if knot_column(k) is None]
         if not names:
             return {}
         cols = {k: np.asarray(self.inputs[k]) for k in names}
@@ -214,6 +240,9 @@ class SweepResult:
         if axes:
             dims, shape = tuple(axes), tuple(v.size for v in axes.values())
             coords = {k: (k, v, {"units": units[k]}) for k, v in axes.items()}
+            # varied inputs that are not axes (a Profile's knots): one value per cell
+            coords.update({k: (dims, np.asarray(table[k]).reshape(shape), {"units": units[k]})
+                           for k in self.inputs if k in varied and k not in axes})  # fmt: skip
         else:
             dims, shape = ("scenario",), (len(self),)
             coords = {"scenario": np.arange(len(self))}
@@ -431,12 +460,13 @@ def part_name(process_index: int, process_count: int) -> str:
     return f"part-{int(process_index):05d}-of-{int(process_count):05d}.npz"
 
 
-def _series_template():
+def _series_template(anti_lock: bool = False):
     from ._simulate import Trajectory
     from ._vehicle import VehicleState
 
-    # a sweep runs without ABS: its state has no anti-lock leaf (abs_release None)
-    vs = VehicleState(**{f: (None if f == "abs_release" else 0) for f in field_names(VehicleState)})
+    # without ABS the state has no anti-lock leaf (abs_release None); with it, one
+    vs = VehicleState(**{f: (None if f == "abs_release" and not anti_lock else 0)
+                         for f in field_names(VehicleState)})  # fmt: skip
     return Trajectory(**{f: (vs if f == "final" else 0) for f in field_names(Trajectory)})
 
 
@@ -467,7 +497,7 @@ def read_part(file) -> SweepResult:
         )
         series = None
         if meta["series"]:
-            template = _series_template()
+            template = _series_template(any("abs_release" in k for k in meta["series"]))
             keys = [k for k, _ in _series_leaves(template)]
             if keys != meta["series"]:
                 raise ValueError(f"{file}: its series fields differ from this version's")
