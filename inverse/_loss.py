@@ -89,8 +89,8 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
     Returns:
         (f, info): ``f`` (M,) cell means [kg/m]; ``info`` dict with ``gate`` (the stop
         latch at the end of the loop, ≈0 once stopped), ``path_end`` (4,) [m], ``steps``
-        and ``speed_end`` (the speed at the end of the loop [m/s]: at the point of impact
-        to within one step's travel, or ≈0 at rest).
+        and ``speed_end`` (the speed at the end of the loop [m/s]: at an impact, the speed
+        interpolated to the impact point itself (:func:`_end_at_impact`); ≈0 at rest).
     """
     step = tj.model_step(maneuver, params, table, stage_loop=stage_loop, hold=HELD)
     stop_when = None
@@ -106,18 +106,55 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
             return jax.tree_util.tree_map(lambda a, b: jnp.where(hit, a, b), state, new), aux
 
         stop_when = passed
-    final, _, (path, dep), k_end = tj.run_steps(
+
+    def speed_of(state):
+        return jnp.sqrt(state.u**2 + state.v**2 + 1e-12)
+
+    final, _, (path, dep, speed), k_end = tj.run_steps(
         step, tj.initial_state(params, maneuver.v0, maneuver.anti_lock), n_steps, dt,
         moving=tj.still_moving,
-        record=lambda state, aux: (state.path, aux["deposit"]),
+        record=lambda state, aux: (state.path, aux["deposit"], speed_of(state)),
         # after the last step the vehicle stands still: path held, no further deposit
-        tail=lambda state: (state.path, jnp.zeros_like(state.path)),
+        tail=lambda state: (state.path, jnp.zeros_like(state.path), speed_of(state)),
         stop_when=stop_when, axis_name=axis_name, reverse=reverse, checkpoint=checkpoint,
         anchor=tj.carry_anchor(maneuver, table) + anchor,
     )  # fmt: skip
+    speed_end = speed_of(final)
+    if impact_at is not None:
+        dep, speed_end = _end_at_impact(path, dep, speed, final.path, seen, impact_at)
     f = cell_means(path, dep, wheel, lo, hi)
-    speed = jnp.sqrt(final.u**2 + final.v**2 + 1e-12)
-    return f, dict(gate=final.gate, path_end=final.path, steps=k_end, speed_end=speed)
+    return f, dict(gate=final.gate, path_end=final.path, steps=k_end, speed_end=speed_end)
+
+
+def _end_at_impact(path, dep, speed, path_final, seen, impact_at):
+    """The last step's deposit and the speed at the impact point, smooth in the unknowns.
+
+    The loop ends at the first state past the impact (up to one step's travel past it).
+    Its row would carry the tail's zero deposit (or, in a start of a vmapped batch that
+    waits for the others, the frozen state's own): the trapezoid over the last step
+    then depends on which step happens to cross the point, and the cell that ends at the
+    impact jumps by up to ~20% as v0 moves by 0.02% (a rugged misfit with many false
+    minima). Here the rows from the first frozen one on hold the last moving row's
+    deposit (the last step's rate held to its end), and the speed is interpolated along
+    the longest observed path to the impact point itself.
+
+    Args:
+        path, dep, speed: (n, 4), (n, 4), (n,) rows of the loop.  path_final: (4,) the
+            final (frozen) path [m].  seen: (4,) observed wheels.  impact_at: [m].
+
+    Returns:
+        (dep, speed_at_impact): the corrected (n, 4) deposit rows and the speed [m/s].
+    """
+    n = path.shape[0]
+    rows = jnp.arange(n)[:, None]
+    first = jnp.argmax(path >= path_final[None, :], axis=0)  # first frozen row, per wheel
+    d_prev = jnp.take_along_axis(dep, jnp.maximum(first - 1, 0)[None, :], axis=0)[0]
+    dep = jnp.where(rows >= first[None, :], d_prev[None, :], dep)
+    longest = jnp.max(jnp.where(seen[None, :] > 0, path, 0.0), axis=1)  # (n,) non-decreasing
+    k = jnp.clip(jnp.searchsorted(longest, impact_at, side="left"), 1, n - 1)
+    p0, p1 = longest[k - 1], longest[k]
+    w = jnp.clip((impact_at - p0) / jnp.maximum(p1 - p0, 1e-12), 0.0, 1.0)
+    return dep, speed[k - 1] + w * (speed[k] - speed[k - 1])
 
 
 def vst(x, rel, a):

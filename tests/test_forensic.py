@@ -18,6 +18,7 @@ import twqd_jax as tj
 from inverse._diagnostics import ar1_estimate, runs_z, significant_rho
 from inverse._loss import simulate_marks, whiten
 from inverse._priors import resolve_priors
+from inverse._problem import residuals_theta
 from inverse._profile import CHI2_95, profile_interval, profile_median
 from twqd_jax.cli import main
 
@@ -183,6 +184,33 @@ def test_fit_loop_ends_at_the_impact(params):
     k = int(np.argmax(np.max(np.asarray(traj.path_length), axis=1) >= 15.0))
     assert float(info["speed_end"]) == pytest.approx(float(np.hypot(traj.u[k], traj.v[k])), abs=0.05)
     assert abs(int(info["steps"]) - k) <= 1
+
+
+def test_impact_misfit_is_smooth_in_v0(impact_fit, impact_obs):
+    """The misfit of an impact case is a smooth function of v0: a reading whose cell ends
+    at the impact and the speed there do not jump as a step moves across the impact
+    point. (They did: the loop's last row carried no deposit, so that cell moved by up to
+    3.7 noise units between v0 values 0.025% apart, and the fit stopped in one of many
+    false minima, 16% off in a validation case.) Over ±0.5% of v0 in steps of 0.025%
+    each reading's residual moves by at most 0.2 noise units between neighbours (measured
+    0.06 after the fix), and the impact speed's second difference stays below 1e-3 m/s
+    (measured 1e-5; a jump of one step's deceleration would be ≈0.04 m/s)."""
+    rec = impact_fit
+    prob = inverse.Problem(impact_obs, rec.params, end="impact", impact_speed=(11.0, 2.0))
+    th0 = np.array([rec.values[n] for n in prob.names])
+    v = th0[prob.names.index("v0")] * (1.0 + np.linspace(-0.005, 0.005, 41))
+    theta = np.tile(th0, (v.size, 1))
+    theta[:, prob.names.index("v0")] = v
+
+    def one(th):
+        r, info = residuals_theta(th, prob.data, names=prob.names, n_steps=prob.n_steps,
+                                  impact=True)  # fmt: skip
+        return r[: prob.m], info["speed_end"]
+
+    r, v_imp = (np.asarray(a) for a in jax.jit(jax.vmap(one))(jnp.asarray(theta)))
+    assert np.max(np.abs(np.diff(r, axis=0))) < 0.2
+    assert np.max(np.abs(np.diff(v_imp, 2))) < 1e-3
+    assert np.all(np.diff(v_imp) > 0)  # faster at the onset, faster at the impact
 
 
 # ---------------------------------------------------------------------------------------
