@@ -110,18 +110,21 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
     def speed_of(state):
         return jnp.sqrt(state.u**2 + state.v**2 + 1e-12)
 
-    final, _, (path, dep, speed), k_end = tj.run_steps(
+    # the speed series only where it is read (at an impact): a stop's loop stays as it was
+    extra = (lambda state: (speed_of(state),)) if impact_at is not None else (lambda state: ())
+    final, _, rows, k_end = tj.run_steps(
         step, tj.initial_state(params, maneuver.v0, maneuver.anti_lock), n_steps, dt,
         moving=tj.still_moving,
-        record=lambda state, aux: (state.path, aux["deposit"], speed_of(state)),
+        record=lambda state, aux: (state.path, aux["deposit"]) + extra(state),
         # after the last step the vehicle stands still: path held, no further deposit
-        tail=lambda state: (state.path, jnp.zeros_like(state.path), speed_of(state)),
+        tail=lambda state: (state.path, jnp.zeros_like(state.path)) + extra(state),
         stop_when=stop_when, axis_name=axis_name, reverse=reverse, checkpoint=checkpoint,
         anchor=tj.carry_anchor(maneuver, table) + anchor,
     )  # fmt: skip
+    path, dep = rows[0], rows[1]
     speed_end = speed_of(final)
     if impact_at is not None:
-        dep, speed_end = _end_at_impact(path, dep, speed, final.path, seen, impact_at)
+        dep, speed_end = _end_at_impact(path, dep, rows[2], final.path, seen, impact_at)
     f = cell_means(path, dep, wheel, lo, hi)
     return f, dict(gate=final.gate, path_end=final.path, steps=k_end, speed_end=speed_end)
 
