@@ -469,7 +469,7 @@ def _histories_message(exc, key) -> str:
 def _read_profiles(rd: _Reader, fit):
     """(profiles, smoothness) of ``[fit]``, each entry checked by
     :func:`inverse._histories.check_profiles` (every bad entry reported)."""
-    from ._histories import KNOTS_MAX, KNOTS_MIN, PROFILE_NAMES, check_profiles
+    from ._histories import KNOTS_MAX, KNOTS_MIN, PROFILE_NAMES, check_profiles, check_smoothness
 
     key, example = "fit.profiles", "{ brake_torque_front = 8, brake_torque_rear = 8 }"
     profiles = {}
@@ -493,9 +493,8 @@ def _read_profiles(rd: _Reader, fit):
         skey = "fit.smoothness"
         s = rd.value(skey, _number, fit["smoothness"], "dimensionless", skey)
         if s is not None:
-            try:  # the same rule as reconstruct's (a dummy history where none is valid)
-                check_profiles(profiles or {PROFILE_NAMES[0]: KNOTS_MIN}, s)
-                smoothness = s
+            try:  # the same rule as reconstruct's
+                smoothness = check_smoothness(s)
             except ValueError as exc:
                 rd.fail(skey, _histories_message(exc, skey))
         if "profiles" not in fit:

@@ -72,11 +72,17 @@ def check_profiles(profiles, smoothness=None) -> dict:
                              f"got {k!r}")  # fmt: skip
         out[name] = int(k)
     if smoothness is not None:
-        s = float(smoothness)
-        if not (math.isfinite(s) and s >= 0.0):
-            raise ValueError(f"smoothness must be a finite weight >= 0 (dimensionless), got "
-                             f"{smoothness!r}")  # fmt: skip
+        check_smoothness(smoothness)
     return out
+
+
+def check_smoothness(smoothness) -> float:
+    """The smoothness weight λ as a float, refused unless finite and ≥ 0 (dimensionless)."""
+    s = float(smoothness)
+    if not (math.isfinite(s) and s >= 0.0):
+        raise ValueError(f"smoothness must be a finite weight >= 0 (dimensionless), got "
+                         f"{smoothness!r}")  # fmt: skip
+    return s
 
 
 def second_difference(k: int) -> np.ndarray:
@@ -466,4 +472,4 @@ def merge(rec0, fit) -> object:
     )  # fmt: skip
 
 
-__all__ = ["check_profiles", "fit_histories", "merge", "second_difference"]
+__all__ = ["check_profiles", "check_smoothness", "fit_histories", "merge", "second_difference"]
