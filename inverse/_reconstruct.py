@@ -213,7 +213,9 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
             about 10–20 extra fits) instead of the local curvature alone, and v0's
             estimate as the median of that profile, the other unknowns fitted there.
             ``False``: the best fit and its Laplace interval (faster; too narrow where
-            the misfit along the mark-length valley is flat).
+            the misfit along the mark-length valley is flat). Not run with ``profiles``:
+            the history fit re-estimates v0 and reports its Laplace interval, so the
+            constant fit's profile would be discarded.
         progress: optional callable taking one string per stage (the CLI prints them).
         profiles: dict input name → knot count (2–32): ``brake_torque_front``,
             ``brake_torque_rear`` [N m per wheel] or ``steering_wheel_angle`` [rad].
@@ -341,7 +343,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     # along the mark-length valley is not quadratic, and the estimate as its median (the
     # fit may have stopped in any bump of that valley)
     prof = None
-    if profile and "v0" in prob.primary and p > 1:
+    if profile and not profiles and "v0" in prob.primary and p > 1:
         b = best_start(out)
         s2_now = _noise(prob, out, b, p)[0]
         w_noise = math.sqrt(s2_used / s2_now) if s2_now > 0 else 1.0
