@@ -335,7 +335,8 @@ def synthesize(params, maneuver, s, *, noise=0.0, key=None, dt=None, wheels=None
 
     Args:
         params: :class:`twqd_jax.Params`.
-        maneuver: :class:`twqd_jax.Maneuver` (concrete values).
+        maneuver: :class:`twqd_jax.Maneuver` (concrete values; constant inputs or
+            :class:`twqd_jax.Profile` histories, with or without ``anti_lock``).
         s: distances [m] along each wheel's path, ≥ 0 and strictly increasing: a 1-D
             array used for every wheel in ``wheels``, or a dict ``{"FL": array, ...}``.
         noise: relative standard deviation of the multiplicative noise, in [0, 1).
@@ -401,12 +402,22 @@ def synthesize(params, maneuver, s, *, noise=0.0, key=None, dt=None, wheels=None
     if sigma:
         sig = float(noise) * f + 0.01 * float(np.max(f)) + 1e-300
     src = (
-        f"synthetic: v0={float(maneuver.v0)} m/s, steering={float(maneuver.steering_wheel_angle)} "
-        f"rad, brakes={float(maneuver.brake_torque_front)}/{float(maneuver.brake_torque_rear)} "
-        f"N m, noise={float(noise)}" + (f" (AR(1) rho={float(correlation)})" if correlation else "")
+        f"synthetic: v0={float(maneuver.v0)} m/s, steering={_describe(maneuver.steering_wheel_angle)} "
+        f"rad, brakes={_describe(maneuver.brake_torque_front)}/"
+        f"{_describe(maneuver.brake_torque_rear)} N m"
+        + (", anti-lock" if bool(getattr(maneuver, "anti_lock", False)) else "")
+        + f", noise={float(noise)}" + (f" (AR(1) rho={float(correlation)})" if correlation else "")
         + f", dt={dt} s"
     )
     return MarkObservation(proto.wheel, proto.s, y, sig, src)
+
+
+def _describe(x) -> str:
+    """A manoeuvre input for the source line: a number, or a history as its knots."""
+    if isinstance(x, tj.Profile):
+        pts = ", ".join(f"{float(t):g} s: {float(v):g}" for t, v in zip(x.times, x.values))
+        return f"history({pts})"
+    return f"{float(x)}"
 
 
 _cell_means_jit = jax.jit(cell_means)
