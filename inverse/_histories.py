@@ -8,21 +8,39 @@ included), in the bounded reparametrisation of :mod:`inverse._problem`; the obje
 
     L(x) = ½‖r(x)‖² + ½ λ Σ_inputs ‖D₂ v / s‖²,
 
-r the weighted residuals of the constant fit (readings at its noise level and AR(1)
-correlation, the prior rows, the impact-speed row), D₂ the second differences of an
+r the weighted residual rows of the constant fit (the readings, whitened with an AR(1)
+correlation and weighted by a noise level that are re-estimated from this fit's own
+residuals, the prior rows, the impact-speed row), D₂ the second differences of an
 input's knot values v, s the width of that input's bounds (so λ is dimensionless).
 
 Optimiser. Many unknowns and one scalar loss: optax's L-BFGS with its zoom line search
 on reverse-mode gradients through the engine's checkpointed time loop
 (:func:`twqd_jax.run_steps` with ``reverse=True``), a Python loop around one jitted
-update (the update compiles once and every warm call reuses it; a ``lax.while_loop``
-over the updates has not been compared).
+update (the update compiles once and every warm call reuses it). Levenberg–Marquardt on
+the forward-mode Jacobian of the same rows was tried and measured worse: on the pedal
+cases it stopped at 60 iterations with a loss 2–38× L-BFGS's (the wheels' lock and unlock
+make the Gauss–Newton model valid only in a small neighbourhood).
 
-λ. Unless given (``smoothness=``), generalised cross-validation on the problem linearised
-at the warm start: GCV(λ) = m‖r_λ‖² / (m − tr A_λ)², r_λ the linearised data residuals
-after the regularised Gauss–Newton step and A_λ its influence matrix, over a grid of
-λ = 10⁻²…10⁶; it is re-evaluated at the optimum (and the fit redone once if the choice
-moved).
+The sequence (each step printed through ``progress``):
+
+1. Start. With nuisance priors, the constant fit's first stage (the nuisances at their
+   prior means, before they bend to absorb what a constant input cannot explain);
+   otherwise the constant fit itself. Each brake knot whose wheels that fit keeps
+   locked starts at the locking torque (:func:`lock_level_start`): above it the misfit
+   is flat in the knot and a gradient method cannot see that a lower torque fits better.
+2. Stage 1 (nuisances held at their prior means) at a strong smoothness λ = 10⁶
+   (near-straight histories), then the noise level s² and AR(1) ρ re-estimated from its
+   residuals: the constant fit's are inflated wherever a constant input misfits.
+3. λ unless given (``smoothness=``): generalised cross-validation on the problem
+   linearised at that point, GCV(λ) = m‖r_λ‖² / (m − tr A_λ)², r_λ the linearised data
+   residuals after the regularised Gauss–Newton step and A_λ its influence matrix, over
+   λ = 10⁻²…10⁶.
+4. Stage 2, every unknown free; s², ρ and λ re-estimated at its optimum, and the fit
+   redone while they move (s² by more than 20%, ρ by more than 0.05, or λ), three fits
+   at most.
+5. At rest, if the fitted stop lies more than half a knot spacing from the time the knots
+   span, the knots are placed anew over the fitted braking time (each history
+   interpolated there) and the fit is redone once.
 
 Uncertainty. Laplace at the optimum: the forward-mode Jacobian of the residuals stacked
 with the √λ D₂/s rows (the smoothness prior) gives the Gauss–Newton covariance; each
@@ -43,6 +61,7 @@ import optax
 
 import twqd_jax as tj
 
+from ._diagnostics import ar1_estimate, significant_rho
 from ._loss import simulate_marks, weighted_residuals, whiten
 from ._problem import DEFAULT_BOUNDS, _assemble, sigmoid_np
 
@@ -54,6 +73,10 @@ MAX_ITER = 150  # L-BFGS iterations, at most
 GTOL = 1e-5  # stop when the gradient's norm (in z) falls below this × (1 + |L|)
 FTOL = 1e-10  # ... or the relative change of the loss over 5 iterations below this
 Z95 = 1.959963984540054
+LAMBDA_START = 1e6  # smoothness weight of the first (staged) fit: near-straight histories first
+NOISE_RTOL, RHO_ATOL = 0.2, 0.05  # refit while the noise estimate moves more than this
+STAGED = True  # first fit with the nuisances held at their prior means (see fit_histories)
+LOCK_START = True  # brake knots start at the locking torque (lock_level_start)
 
 
 def check_profiles(profiles, smoothness=None) -> dict:
@@ -143,6 +166,7 @@ def _residuals(x, c):
 
 
 def _loss(x, lam, c):
+    x = jnp.where(c["free"], x, c["x_fix"])  # held coordinates (a staged fit) stay put
     r, _ = _residuals(x, c)
     s = c["D"] @ _theta(x, c["lo"], c["hi"])[len(c["static"].value[0]):]
     return 0.5 * jnp.dot(r, r) + 0.5 * lam * jnp.dot(s, s)
@@ -205,22 +229,26 @@ class HistoryProblem:
                           bool(prob.impact), prior_idx))  # fmt: skip
         self.c = dict(data=data, static=static, lo=jnp.asarray(self.lo), hi=jnp.asarray(self.hi),
                       times={n: jnp.asarray(times[n], jnp.float64) for n in self.hist},
-                      D=jnp.asarray(self.D))  # fmt: skip
+                      D=jnp.asarray(self.D), free=jnp.ones(len(self.lo), bool),
+                      x_fix=jnp.zeros(len(self.lo)))  # fmt: skip
 
     def theta(self, x):
         return np.asarray(_theta(jnp.asarray(x), self.c["lo"], self.c["hi"]))
 
 
-def _lbfgs(hp, x0, lam, max_iter, say):
-    """Minimise the history loss at weight ``lam`` from x0 with optax L-BFGS."""
+def _lbfgs(hp, x0, lam, max_iter, say, hold=None):
+    """Minimise the history loss at weight ``lam`` from x0 with optax L-BFGS; the
+    coordinates where ``hold`` (p,) is true stay at their x0 values."""
     x = jnp.asarray(x0)
+    free = np.ones(x.size, bool) if hold is None else ~np.asarray(hold, bool)
+    c = dict(hp.c, free=jnp.asarray(free), x_fix=x)
     state = _OPT.init(x)
     lam = jnp.asarray(float(lam))
     hist = []
     it = 0
     converged = False
     for it in range(1, max_iter + 1):
-        x_new, state_new, value, grad = _lbfgs_step(x, state, lam, hp.c)
+        x_new, state_new, value, grad = _lbfgs_step(x, state, lam, c)
         value, gnorm = float(value), float(jnp.linalg.norm(grad))
         if not (math.isfinite(value) and bool(jnp.all(jnp.isfinite(x_new)))):
             break  # keep the last finite point
@@ -232,7 +260,8 @@ def _lbfgs(hp, x0, lam, max_iter, say):
         if len(hist) > 5 and abs(hist[-6] - hist[-1]) <= FTOL * (1.0 + abs(hist[-1])):
             converged = True
             break
-    loss = float(_loss(x, lam, hp.c))
+    x = jnp.where(c["free"], x, c["x_fix"])
+    loss = float(_loss(x, lam, c))
     return np.asarray(x), dict(iterations=it, converged=converged, loss=loss)
 
 
@@ -244,6 +273,83 @@ def _jacobian(hp, x):
 
 def _knot_times(t_end, k):
     return np.linspace(0.0, t_end, k)
+
+
+# which wheels (FL, FR, RL, RR) a brake input acts on
+_AXLE_WHEELS = {"brake_torque_front": (0, 1), "brake_torque_rear": (2, 3)}
+LOCKED_SLIP = 0.5  # |slip ratio| above which a wheel counts as locked for the start
+
+
+def lock_level_start(hp, th0, hist, times, start_k, t_end, dt):
+    """Brake knots of the warm start lowered to the torque that holds the wheels locked.
+
+    Above the torque at which a wheel locks, more brake torque changes nothing (the wheel
+    is held at ω = 0 and slides at μ F_z): the misfit is flat in such a knot, and
+    L-BFGS started from the constant fit's torque (typically above it) cannot tell
+    whether a lower torque there, e.g. a pedal still being pressed, fits better. So each
+    brake knot whose wheels the constant fit keeps locked around the knot time starts at
+    the median over that window of max over the axle's wheels of |F_x|·R_e [N m] (the
+    tire's torque that the held brake balances), where the first decrease unlocks the
+    wheel and shows in the deposit. Knots of unlocked windows keep the constant value.
+    """
+    if not any(n in _AXLE_WHEELS for n in hist):
+        return start_k
+    man, p, _, _ = _assemble(jnp.asarray(th0[:hp.p_o]), hp.other, hp.data)
+    man = man.replace(**{n: float(np.max(start_k[n])) for n in hist})  # the constant start
+    traj = tj.simulate(p, man, dt=dt, duration=t_end + 2 * dt)
+    t = np.asarray(traj.t)
+    need = np.abs(np.asarray(traj.fx)) * float(p.vehicle.R_e)
+    slip = np.abs(np.asarray(traj.slip_ratio))
+    out = dict(start_k)
+    for n in hist:
+        if n not in _AXLE_WHEELS:
+            continue
+        w = list(_AXLE_WHEELS[n])
+        tk = times[n]
+        h = tk[1] - tk[0]
+        vals = np.array(start_k[n], float)
+        for j, tj_ in enumerate(tk):
+            sel = (t >= tj_ - 0.5 * h) & (t <= tj_ + 0.5 * h) & (t <= t_end - dt)
+            if not np.any(sel):
+                continue
+            locked = np.median(np.min(slip[sel][:, w], axis=1)) > LOCKED_SLIP
+            if locked:
+                level = float(np.median(np.max(need[sel][:, w], axis=1)))
+                vals[j] = min(vals[j], level)
+        out[n] = vals
+    return out
+
+
+def _fields_at(hp, x):
+    """(manoeuvre with the histories, parameters) at solver coordinates x."""
+    th = hp.theta(x)
+    man, p, _, _ = _assemble(jnp.asarray(th[:hp.p_o]), hp.other, hp.c["data"])
+    fields, j = {}, hp.p_o
+    for n, k in zip(hp.hist, hp.sizes):
+        fields[n] = tj.Profile(np.asarray(hp.c["times"][n]), th[j:j + k])
+        j += k
+    return man.replace(**fields), p
+
+
+def fitted_stop_time(hp, x, dt, duration) -> float:
+    """Stop time [s] of the fitted histories (nan if the vehicle did not stop)."""
+    man, p = _fields_at(hp, x)
+    traj = tj.simulate(p, man, dt=dt, duration=duration)
+    return float(traj.stop_time) if bool(traj.stopped) else float("nan")
+
+
+def respan(hp, x, times, t_end):
+    """Knots placed anew over 0–``t_end`` [s], each history interpolated at them: the new
+    solver coordinates and knot times (same counts, so nothing recompiles)."""
+    th = hp.theta(x).copy()
+    new_times, j = {}, hp.p_o
+    for n, k in zip(hp.hist, hp.sizes):
+        new_times[n] = _knot_times(t_end, k)
+        th[j:j + k] = np.interp(new_times[n], times[n], th[j:j + k])
+        j += k
+    hp.c = dict(hp.c, times={n: jnp.asarray(v, jnp.float64) for n, v in new_times.items()})
+    u = np.clip((th - hp.lo) / (hp.hi - hp.lo), 1e-6, 1 - 1e-6)
+    return np.log(u) - np.log1p(-u), new_times
 
 
 def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
@@ -279,11 +385,20 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
     t_end = float(rec0.info["steps_integrated"]) * dt
     t_end = min(max(t_end, 10 * dt), prob.duration)
     times = {n: _knot_times(t_end, k) for n, k in profiles.items()}
+    # staged start (nuisances with priors): the constant fit with the nuisances at their
+    # prior means (its stage A), where they have not yet bent to absorb what a constant
+    # input cannot explain; the knots and the caller's unknowns are fitted there first
+    nuis = [pr.name for pr in prob.priors]
+    staged = STAGED and bool(nuis) and bool(rec0.info.get("stage_b")) and bool(rec0.starts)
+    start_vals = dict(rec0.values)
+    if staged:
+        start_vals.update(rec0.starts[int(rec0.info["best_start"])]["final"])
+        start_vals.update({pr.name: float(pr.mean) for pr in prob.priors})
     bounds_k, scales, start_k = {}, {}, {}
     for n in hist:
         if n in prob.names:
             lo, hi = prob.bounds[prob.names.index(n)]
-            v = rec0.values[n]
+            v = start_vals[n]
         else:
             lo, hi = DEFAULT_BOUNDS[n]
             v = float(getattr(prob.base, n))
@@ -291,8 +406,10 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         scales[n] = float(hi - lo)
         start_k[n] = np.full(profiles[n], float(v))
     hp = HistoryProblem(prob, data, profiles, times, bounds_k, scales)
-    th0 = np.concatenate([np.array([rec0.values[n] for n in hp.other], float)]
-                         + [start_k[n] for n in hist])  # fmt: skip
+    th_other = np.array([start_vals[n] for n in hp.other], float)
+    if LOCK_START and not bool(prob.base.anti_lock):  # (with ABS: a demand the modulator caps)
+        start_k = lock_level_start(hp, th_other, hist, times, start_k, t_end, dt)
+    th0 = np.concatenate([th_other] + [start_k[n] for n in hist])
     x_range = np.clip((th0 - hp.lo) / (hp.hi - hp.lo), 1e-4, 1 - 1e-4)
     x0 = np.log(x_range) - np.log1p(-x_range)
     m = prob.m
@@ -333,27 +450,73 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         j = int(np.nanargmin(scores)) if np.any(np.isfinite(scores)) else len(LAMBDA_GRID) // 2
         return float(LAMBDA_GRID[j]), scores, np.array(dofs)
 
-    if smoothness is None:
-        lam, scores0, dofs0 = choose(x0)
-        how = "generalised cross-validation at the warm start"
-        say(f"history fit: smoothness λ = {lam:g} by GCV over {len(LAMBDA_GRID)} values")
-    else:
-        lam, scores0, dofs0 = float(smoothness), None, None
-        how = "given"
+    def renoise(x):
+        """Re-estimate the readings' noise level s² and AR(1) ρ from the residuals at x
+        (the constant fit's, which this fit starts with, are inflated wherever a
+        constant input could not explain the marks) and weight the data with them."""
+        _, (_, _, r0) = _residuals(jnp.asarray(x), hp.c)
+        r0 = np.asarray(r0)[:m]
+        prev = np.asarray(prob.data["prev"])[:m]
+        has_prev = np.asarray(prob.data["has_prev"])[:m]
+        rho = significant_rho(ar1_estimate(r0, prev, has_prev), int(has_prev.sum()))
+        e = np.asarray(whiten(r0, prev, has_prev, rho))
+        dof = max(m - p - (1 if prob.relative else 0), 1)
+        s2 = 1.0 if prob.obs.sigma is not None else max(float(e @ e) / dof, 1e-300)
+        hp.c = dict(hp.c, data=prob.with_noise(s2, rho))
+        return s2, rho
+
+    noise = []
+    scores0 = dofs0 = scores1 = None
+    lam = LAMBDA_START if smoothness is None else float(smoothness)
+    how = "given" if smoothness is not None else "generalised cross-validation"
     t_setup = time.perf_counter() - t0
     say(f"history fit: {', '.join(f'{n} on {k} knots' for n, k in profiles.items())} over "
         f"0–{t_end:.2f} s, L-BFGS on reverse-mode gradients (the first call compiles)")
-    x, opt_info = _lbfgs(hp, x0, lam, max_iter, say)
-    n_fits = 1
-    scores1 = None
+    n_fits = 0
+    x = x0
+    if staged:
+        hold = np.array([n in nuis for n in hp.names])
+        x, info1 = _lbfgs(hp, x, lam, max_iter, say, hold=hold)
+        n_fits += 1
+        say(f"history fit: stage 1 (nuisances at their prior means): "
+            f"{info1['iterations']} iterations, loss {info1['loss']:.6g}")
+        noise.append(renoise(x))
+        say(f"history fit: noise level s2 = {noise[-1][0]:.3g}, AR(1) rho = {noise[-1][1]:.2f} "
+            f"from its residuals")
     if smoothness is None:
-        lam1, scores1, _ = choose(x)
-        if lam1 != lam:
-            say(f"history fit: GCV at the optimum moved λ to {lam1:g}: refitting")
-            lam = lam1
+        lam, scores0, dofs0 = choose(x)
+        say(f"history fit: smoothness λ = {lam:g} by GCV over {len(LAMBDA_GRID)} values")
+    for _ in range(3):
+        x, opt_info = _lbfgs(hp, x, lam, max_iter, say)
+        n_fits += 1
+        s2_old = float(1.0 / np.asarray(hp.c["data"]["w_data"]) ** 2)
+        rho_old = float(hp.c["data"]["rho"])
+        noise.append(renoise(x))
+        lam1 = lam
+        if smoothness is None:
+            lam1, scores1, _ = choose(x)
+        moved = (abs(noise[-1][0] / s2_old - 1.0) > NOISE_RTOL
+                 or abs(noise[-1][1] - rho_old) > RHO_ATOL or lam1 != lam)  # fmt: skip
+        if not moved:
+            break
+        say(f"history fit: refitting with s2 = {noise[-1][0]:.3g}, AR(1) rho = "
+            f"{noise[-1][1]:.2f}, λ = {lam1:g}")
+        lam = lam1
+    # the knots span the fitted braking time: where the fitted stop moved by more than
+    # half a knot spacing from the constant fit's (a release or a late pedal lengthens
+    # it), place them anew over the fitted stop (the history interpolated there) and refit
+    if not prob.impact:
+        t_stop = fitted_stop_time(hp, x, dt, prob.duration)
+        h = min(float(times[n][1] - times[n][0]) for n in hist)
+        if math.isfinite(t_stop) and abs(t_stop - t_end) > 0.5 * h:
+            say(f"history fit: the fitted stop is at {t_stop:.2f} s: knots placed anew over "
+                f"0–{t_stop:.2f} s, refitting")
+            x, times = respan(hp, x, times, t_stop)
+            t_end = t_stop
             x, opt_info = _lbfgs(hp, x, lam, max_iter, say)
             n_fits += 1
-            how = "generalised cross-validation, re-evaluated at the optimum"
+            noise.append(renoise(x))
+    opt_info["loss"] = float(_loss(jnp.asarray(x), jnp.asarray(lam), hp.c))  # (final weights)
     t_fit = time.perf_counter() - t0 - t_setup
     say(f"history fit: {opt_info['iterations']} iterations, loss {opt_info['loss']:.6g}, "
         f"{t_fit:.1f} s")
@@ -394,6 +557,9 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         gcv_dof_start=None if dofs0 is None else dofs0.tolist(),
         gcv_optimum=None if scores1 is None else scores1.tolist(),
         knot_times_end_s=t_end, optimizer="optax.lbfgs (zoom line search)",
+        staged=staged, lock_level_start=bool(LOCK_START and not prob.base.anti_lock),
+        noise_s2=float(1.0 / np.asarray(hp.c["data"]["w_data"]) ** 2),
+        noise_rho=float(hp.c["data"]["rho"]), noise_history=[list(v) for v in noise],
         iterations=opt_info["iterations"], converged=opt_info["converged"],
         loss=opt_info["loss"], fits=n_fits, data_loss=0.5 * float(rd @ rd),
         setup_time_s=t_setup, fit_time_s=t_fit, wall_time_s=time.perf_counter() - t0,

@@ -15,6 +15,7 @@ import pytest
 
 import inverse
 import twqd_jax as tj
+import inverse._histories as H
 from inverse._histories import check_profiles, second_difference, smoothness_rows
 
 jax.config.update("jax_enable_x64", True)
@@ -60,6 +61,78 @@ def test_bad_smoothness_and_anti_lock_are_refused():
         inverse.reconstruct(obs, tj.default_params(), smoothness=1.0)
     with pytest.raises(ValueError, match=r"known\['anti_lock'\] must be True or False"):
         inverse.reconstruct(obs, tj.default_params(), known={"anti_lock": "yes"})
+
+
+# ---------------------------------------------------------------------------------------
+# the warm start: locked knots at the locking torque, knots placed anew
+# ---------------------------------------------------------------------------------------
+def _history_problem(truth, k):
+    p = tj.default_params()
+    obs = inverse.synthesize(p, truth, np.arange(0.0, 20.0, 0.5))
+    prob = inverse.Problem(obs, p, default_priors=False)
+    t_end = float(tj.simulate(p, truth, dt=prob.dt, duration=5.0).stop_time)
+    profiles = {"brake_torque_front": k, "brake_torque_rear": k}
+    times = {n: H._knot_times(t_end, k) for n in profiles}
+    bounds = {n: tuple(map(float, prob.bounds[prob.names.index(n)])) for n in profiles}
+    hp = H.HistoryProblem(prob, prob.data, profiles, times, bounds,
+                          {n: b[1] - b[0] for n, b in bounds.items()})  # fmt: skip
+    return p, prob, hp, times, t_end
+
+
+def test_locked_knots_start_at_the_torque_that_holds_the_wheel():
+    # a wheel held locked needs only the torque its tire applies, |F_x| R_e = μ F_z R_e
+    # (Coulomb sliding): above it the marks do not change, so the start sits there
+    truth = tj.Maneuver(16.0, 0.0, 1500.0, 950.0)
+    p, prob, hp, times, t_end = _history_problem(truth, 6)
+    start = {n: np.full(6, float(getattr(truth, n))) for n in times}
+    out = H.lock_level_start(hp, np.array([16.0]), tuple(times), times, start, t_end, prob.dt)
+    traj = tj.simulate(p, truth, dt=prob.dt, duration=t_end)
+    t = np.asarray(traj.t)
+    slide = np.asarray(traj.mu) * np.asarray(traj.fz) * float(p.vehicle.R_e)
+    for n, wheels in (("brake_torque_front", [0, 1]), ("brake_torque_rear", [2, 3])):
+        # both axles lock at these torques once the ramp (0.15 s) is up; the first knot's
+        # window is mostly the lock-up, where the wheel rolls: it keeps the torque
+        assert np.all(out[n][1:] < float(getattr(truth, n))) and out[n][0] <= getattr(truth, n)
+        for tk, v in zip(times[n][1:-1], out[n][1:-1]):  # (interior knots: a full window)
+            held = float(np.max(slide[np.argmin(np.abs(t - tk))][wheels]))
+            # the window's median against μ F_z R_e at the knot: within 5% (μ and F_z
+            # change along the window as the car slows)
+            assert abs(v / held - 1.0) < 0.05, (n, tk, v, held)
+    # a wheel that rolls keeps its torque
+    gentle = {n: np.full(6, 150.0) for n in times}
+    out2 = H.lock_level_start(hp, np.array([16.0]), tuple(times), times, gentle, t_end, prob.dt)
+    for n in times:
+        assert np.array_equal(out2[n], gentle[n])
+
+
+def test_knots_placed_anew_keep_the_history():
+    truth = tj.Maneuver(16.0, 0.0, 1500.0, 950.0)
+    _, _, hp, times, t_end = _history_problem(truth, 5)
+    vals = np.array([100.0, 900.0, 1400.0, 1200.0, 300.0, 80.0, 500.0, 700.0, 650.0, 60.0])
+    th = np.concatenate([[16.0], vals])
+    u = (th - hp.lo) / (hp.hi - hp.lo)
+    x = np.log(u) - np.log1p(-u)
+    x2, times2 = H.respan(hp, x, times, 1.5 * t_end)
+    th2 = hp.theta(x2)
+    assert th2[0] == pytest.approx(16.0, rel=1e-9)
+    for j, n in enumerate(("brake_torque_front", "brake_torque_rear")):
+        assert times2[n][-1] == pytest.approx(1.5 * t_end)
+        v_old = vals[5 * j:5 * j + 5]
+        # the new knots lie on the old piecewise-linear history (held after its last knot)
+        assert np.allclose(th2[1 + 5 * j:6 + 5 * j], np.interp(times2[n], times[n], v_old),
+                           rtol=1e-6)  # fmt: skip
+        assert np.allclose(np.asarray(hp.c["times"][n]), times2[n])
+
+
+def test_synthesize_takes_histories():
+    # a constant history lays the marks of the constant input; the source names the knots
+    p = tj.default_params()
+    s = np.arange(0.0, 12.0, 0.5)
+    a = inverse.synthesize(p, tj.Maneuver(12.0, 0.0, 700.0, 450.0), s)
+    b = inverse.synthesize(p, tj.Maneuver(12.0, 0.0, tj.Profile([0.0, 2.0], [700.0, 700.0]),
+                                          tj.Profile([0.0, 2.0], [450.0, 450.0])), s)  # fmt: skip
+    assert np.allclose(b.deposit, a.deposit, rtol=1e-9, atol=1e-12 * float(np.max(a.deposit)))
+    assert "history(0 s: 700, 2 s: 700)" in b.source
 
 
 # ---------------------------------------------------------------------------------------
@@ -205,10 +278,9 @@ def _say(rec):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured: v0 20.64 m/s (+3.2%); the constant fit it starts from "
-                   "is already at 20.65 [20.56, 20.84] and L-BFGS stops at its 150-iteration "
-                   "cap", strict=False)
 def test_pedal_applied_over_0_6_s_v0_within_2_percent():
+    # measured: v0 20.32 m/s (+1.6%) against the constant fit's 20.65 [20.56, 20.84]; the
+    # front knots 209, 1181, 1600 N m at 0, 0.46, 0.91 s (truth 0, 1064, 1400)
     # (a): the torques rise linearly over 0.6 s (a shape the knots, spread over the whole
     # stop, represent only approximately); v0 within 2% (the tolerance)
     press_f = tj.Profile([0.0, 0.6], [0.0, 1400.0])
@@ -222,9 +294,10 @@ def test_pedal_applied_over_0_6_s_v0_within_2_percent():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured: v0 15.30 m/s (−15%) from the constant fit's 14.77; the "
-                   "knots span the constant fit's stop time (2.77 s), shorter than the true "
-                   "braking, and L-BFGS stops at its 150-iteration cap", strict=False)
+@pytest.mark.xfail(reason="measured: v0 17.36 m/s (−3.6%; the constant fit 16.0) with the "
+                   "release recovered at 1.66 s for a true 2.63 s: the fit trades a lower v0 "
+                   "for an earlier release, its knots still over the constant fit's 2.58 s, "
+                   "and L-BFGS stops at its 150-iteration cap", strict=False)
 def test_release_time_within_0_15_s_and_v0_within_2_percent():
     # (b): locked braking, then the torques drop to a third (the wheels roll again) 1 s
     # before the marks end; the release is where the recovered front history crosses the
