@@ -1,6 +1,9 @@
 """The notebooks run top to bottom (executed with nbclient in a fresh kernel).
 
-All three are in the default run (about 20 s each), so a notebook that breaks fails CI.
+Notebooks 1–4 are in the default run (about 20 s each), so a notebook that breaks fails
+CI. Notebook 5 (input histories recovered from a pedal release) runs a full history fit,
+several minutes on 2 cores: it is a slow check; the default run guards the history fit
+itself (tests/test_histories.py).
 """
 
 import os
@@ -8,6 +11,7 @@ from pathlib import Path
 
 import nbclient  # in the test extra: a missing install fails, not skips
 import nbformat
+import pytest
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
 TIMEOUT = 300  # s per cell: far above the < 2 min a notebook takes, so only a hang fails
@@ -54,3 +58,8 @@ def test_reconstruction_notebook():
 
 def test_case_to_report_notebook():
     _run("04_case_to_report.ipynb")
+
+
+@pytest.mark.slow
+def test_input_histories_notebook():
+    _run("05_input_histories.ipynb")
