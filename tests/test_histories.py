@@ -302,13 +302,20 @@ def test_release_time_within_0_15_s_and_v0_within_2_percent():
     # (b): locked braking, then the torques drop to a third (the wheels roll again) 1 s
     # before the marks end; the release is where the recovered front history crosses the
     # midpoint of its levels: within 0.15 s, v0 within 2%
-    t_rel = 1.6
-    for _ in range(3):  # place the release 1 s before the stop
-        f = tj.Profile([0.0, t_rel, t_rel + 0.05], [1500.0, 1500.0, 500.0])
-        r = tj.Profile([0.0, t_rel, t_rel + 0.05], [950.0, 950.0, 320.0])
-        truth = tj.Maneuver(18.0, 0.0, f, r, ramp_time=0.15)
-        t_stop, reach = _stop_time(truth)
-        t_rel += (t_stop - 1.0) - t_rel
+    def released(t):
+        f = tj.Profile([0.0, t, t + 0.05], [1500.0, 1500.0, 500.0])
+        r = tj.Profile([0.0, t, t + 0.05], [950.0, 950.0, 320.0])
+        return tj.Maneuver(18.0, 0.0, f, r, ramp_time=0.15)
+
+    # place the release 1 s before the stop by bisection on stop(t) − t = 1 s (a release
+    # after the locked stop, at 2.54 s, never happens; earlier ones roll longer)
+    lo, hi = 1.0, 2.5
+    for _ in range(12):
+        t_rel = 0.5 * (lo + hi)
+        lo, hi = (t_rel, hi) if _stop_time(released(t_rel))[0] - t_rel > 1.0 else (lo, t_rel)
+    truth = released(t_rel)
+    t_stop, reach = _stop_time(truth)
+    assert abs(t_stop - t_rel - 1.0) < 0.01
     obs = _marks(truth, reach + 2.0)
     rec = inverse.reconstruct(obs, tj.default_params(),
                               profiles={"brake_torque_front": 8, "brake_torque_rear": 8})  # fmt: skip
