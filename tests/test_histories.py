@@ -294,10 +294,12 @@ def test_pedal_applied_over_0_6_s_v0_within_2_percent():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured: v0 17.36 m/s (−3.6%; the constant fit 16.0) with the "
-                   "release recovered at 1.66 s for a true 2.63 s: the fit trades a lower v0 "
-                   "for an earlier release, its knots still over the constant fit's 2.58 s, "
-                   "and L-BFGS stops at its 150-iteration cap", strict=False)
+@pytest.mark.xfail(reason="measured (release at 2.075 s, stop 3.075 s): v0 19.18 m/s (+6.6%; "
+                   "the constant fit 17.50 [16.22, 18.86], −2.8%) and no release found: the "
+                   "front knots stay at 1030–1960 N m over 0–2.35 s, the fit explains the "
+                   "faint rolling end with a higher v0 (it warns: v0 and the torques trade "
+                   "off, residuals structured, no convergence at the 150-iteration cap)",
+                   strict=False)
 def test_release_time_within_0_15_s_and_v0_within_2_percent():
     # (b): locked braking, then the torques drop to a third (the wheels roll again) 1 s
     # before the marks end; the release is where the recovered front history crosses the
