@@ -580,6 +580,26 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
 
 
 
+def disagreement(values, constant_fit, names=("v0", "impact_speed")) -> list:
+    """Warnings for each of ``names`` whose history-fit value (``values``, SI units) lies
+    outside the constant-input fit's 95% interval (``constant_fit[name]["ci95"]``, as
+    ``info["histories"]["constant_fit"]`` holds it): the two fits then disagree, and a
+    report should carry both (measured: a pedal eased off gave +6.6% against the constant
+    fit's −2.8% with a covering interval; a pedal applied slowly, +1.6% against +3.3% with
+    an interval that missed — either can be the better one)."""
+    out = []
+    for n in names:
+        if n not in values or n not in constant_fit:
+            continue
+        v, (lo, hi) = float(values[n]), constant_fit[n]["ci95"]
+        if not lo <= v <= hi:
+            out.append(f"the history fit's {n} = {v:.2f} m/s lies outside the constant-input "
+                       f"fit's 95% interval [{lo:.2f}, {hi:.2f}] m/s: the two fits disagree; "
+                       f"trust the history fit only where it converged and its residuals "
+                       f"show no structure, and report both")  # fmt: skip
+    return out
+
+
 def merge(rec0, fit) -> object:
     """The :class:`~inverse.Reconstruction` of a history fit: ``rec0`` (the constant-input
     fit) with v0 and the other non-history unknowns, their std, intervals and covariance,
@@ -629,6 +649,7 @@ def merge(rec0, fit) -> object:
     warnings = list(info.get("warnings", []))
     if not hinfo["converged"]:
         warnings.append("the history fit did not meet its convergence test")
+    warnings += disagreement(values, hinfo["constant_fit"])
     info["warnings"] = warnings
     return dataclasses.replace(
         rec0, estimate=estimate, values=values, std=std, ci95=ci95, covariance=cov,

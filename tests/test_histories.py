@@ -277,6 +277,17 @@ def _say(rec):
                 times=h.get("knot_times_end_s"))  # fmt: skip
 
 
+def test_history_fit_outside_the_constant_fits_interval_is_flagged():
+    # the two fits disagree when the history fit's v0 leaves the constant fit's 95%
+    # interval (either may be right: both cases of tests (a) and (b) below disagree)
+    const = {"v0": {"value": 17.5, "std": 0.67, "ci95": [16.22, 18.86]}}
+    (w,) = H.disagreement({"v0": 19.18}, const)
+    assert "19.18" in w and "[16.22, 18.86]" in w and "disagree" in w
+    assert H.disagreement({"v0": 18.0}, const) == []
+    assert H.disagreement({"v0": 16.0}, const) != []
+    assert H.disagreement({"mu_scale": 2.0}, const) == []  # only the speeds are compared
+
+
 @pytest.mark.slow
 def test_pedal_applied_over_0_6_s_v0_within_2_percent():
     # measured: v0 20.32 m/s (+1.6%) against the constant fit's 20.65 [20.56, 20.84]; the
