@@ -319,10 +319,30 @@ def table_friction(table: FrictionTable, v_slide) -> jax.Array:
     Returns:
         μ (dimensionless) with the shape of ``v_slide``, multiplied by ``table.scale``.
     """
-    c = table.coeffs
-    n = c.shape[-1]
     v_slide = jnp.asarray(v_slide)
-    x = jnp.log10(jnp.sqrt(v_slide * v_slide + table.v_floor**2 + V_EPS**2))
+    return series_friction(table.coeffs, table.scale, lookup_floor2(table.v_floor),
+                           v_slide * v_slide)  # fmt: skip
+
+
+def lookup_floor2(v_floor):
+    """v_floor² + V_EPS² [m²/s²]: what :func:`table_friction` adds to the squared sliding
+    speed before the lookup (a parameter-only number: a time loop computes it once)."""
+    return v_floor**2 + V_EPS**2
+
+
+def series_friction(coeffs, scale, floor2, v2):
+    """μ of the series ``coeffs`` × ``scale`` at the squared sliding speed ``v2`` [m²/s²]
+    with the squared floor ``floor2`` (:func:`lookup_floor2`): the one evaluation of the
+    closed form, used by :func:`table_friction` and by the vehicle's vector field (which
+    has |V_s|² at hand and the parameter-only numbers packed).
+
+    x = log10 √(v2 + floor2) mapped linearly from [log10 V_EPS, log10 50] to t ∈ [−1, 1]
+    and clamped, then Clenshaw's recurrence: b_n = b_{n+1} = 0,
+    b_j = (c_j − b_{j+2}) + 2t·b_{j+1} for j = n−1 … 1, μ = scale·((c_0 − b_2) + t·b_1).
+    """
+    c = coeffs
+    n = c.shape[-1]
+    x = jnp.log10(jnp.sqrt(v2 + floor2))
     t = (2.0 * x - (FRICTION_LOG10_V_MIN + FRICTION_LOG10_V_MAX)) / (
         FRICTION_LOG10_V_MAX - FRICTION_LOG10_V_MIN
     )
@@ -330,6 +350,8 @@ def table_friction(table: FrictionTable, v_slide) -> jax.Array:
     two_t = 2.0 * t
     b1 = jnp.zeros_like(t)  # b_{j+1}
     b2 = jnp.zeros_like(t)  # b_{j+2}
-    for j in range(n - 1, 0, -1):  # static unroll: XLA fuses it into one elementwise kernel
-        b1, b2 = c[j] + two_t * b1 - b2, b1
-    return table.scale * (c[0] + t * b1 - b2)
+    # static unroll: XLA fuses it into one elementwise kernel. c_j − b_{j+2} is ready
+    # before b_{j+1}: the dependency chain is one multiply-add per term, not three ops
+    for j in range(n - 1, 0, -1):
+        b1, b2 = (c[j] - b2) + two_t * b1, b1
+    return scale * ((c[0] - b2) + t * b1)

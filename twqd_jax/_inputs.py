@@ -55,9 +55,15 @@ class Profile:
                 object.__setattr__(self, name, np.asarray(x, dtype=float))
 
 
-def input_ramp(t, ramp_time):
-    """Smooth 0→1 ramp of the inputs (C¹ smoothstep over ``ramp_time`` [s]; 0 = step)."""
-    s = jnp.clip(t / jnp.maximum(ramp_time, 1e-9), 0.0, 1.0)
+def ramp_rate(ramp_time):
+    """1/ramp_time [1/s] of :func:`input_ramp` (``ramp_time`` floored at 1 ns: 0 is a step)."""
+    return 1.0 / jnp.maximum(ramp_time, 1e-9)
+
+
+def input_ramp(t, ramp_time, *, rate=None):
+    """Smooth 0→1 ramp of the inputs (C¹ smoothstep over ``ramp_time`` [s]; 0 = step).
+    ``rate``: its :func:`ramp_rate`, when computed already (``ramp_time`` is not read)."""
+    s = jnp.clip(t * (ramp_rate(ramp_time) if rate is None else rate), 0.0, 1.0)
     return s * s * (3.0 - 2.0 * s)
 
 
@@ -84,15 +90,15 @@ def input_at(x, t):
     return profile_value(x, t) if isinstance(x, Profile) else x
 
 
-def driver_inputs(maneuver, t):
+def driver_inputs(maneuver, t, *, rate=None):
     """The driver's inputs at time ``t`` [s] since onset: (steering-wheel angle [rad],
     demanded brake torque per front wheel, per rear wheel [N m]), each the input
     (:func:`input_at`) times the onset ramp (:func:`input_ramp`).
 
     For constant inputs these are the numbers ``ramp · input`` of the constant-input model,
-    bit for bit.
+    bit for bit. ``rate``: the ramp's :func:`ramp_rate`, when computed already.
     """
-    ramp = input_ramp(t, maneuver.ramp_time)
+    ramp = input_ramp(t, maneuver.ramp_time, rate=rate)
     steer = ramp * input_at(maneuver.steering_wheel_angle, t)
     tb_f = ramp * input_at(maneuver.brake_torque_front, t)
     tb_r = ramp * input_at(maneuver.brake_torque_rear, t)

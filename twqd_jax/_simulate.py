@@ -22,9 +22,11 @@ from ._vehicle import (
     VehicleState,
     apply_latch,
     derivatives,
+    field_constants,
     initial_state,
     mechanical_energy,
     update_stop_gate,
+    vector_field,
 )
 
 DEFAULT_DT = 5e-3
@@ -109,8 +111,12 @@ def model_step(maneuver, params, table, *, stage_loop: bool = False, hold=()):
             the deposit along the marks does not depend.
     """
 
+    # once per run: the parameter-only numbers, packed; the barrier keeps XLA from
+    # unpacking them into one loop input per number (docs/model.md §7.7)
+    consts = jax.lax.optimization_barrier(field_constants(params, table, maneuver))
+
     def field(t, y):
-        rates, aux = apply_latch(*derivatives(y, t, maneuver, params, table), y.gate)
+        rates, aux = apply_latch(*vector_field(y, t, maneuver, consts), y.gate)
         if hold:
             rates = rates.replace(**{n: jnp.zeros_like(getattr(rates, n)) for n in hold})
         return rates, aux

@@ -14,14 +14,16 @@ import jax
 import jax.numpy as jnp
 
 from ._abs import abs_applied, abs_rate
-from ._inputs import driver_inputs
+from ._inputs import driver_inputs, ramp_rate
 from ._pytree import pytree_dataclass
-from ._friction import FrictionTable, table_friction
+from ._friction import FrictionTable, lookup_floor2, series_friction
 from ._params import static_loads
 from ._tire import (
     bounded_slip,
     fiala_forces,
     friction_power,
+    relaxation_speed,
+    saturation_knots,
     slide_velocity,
     slip_relaxation_rate,
     soft_saturate,
@@ -126,20 +128,31 @@ def normal_loads(vehicle, ax, ay):
     Floored smoothly at ``vehicle.fz_floor`` (no lift-off); Σ F_z = m g while no wheel is
     at the floor.
     """
+    k = load_coefficients(vehicle)
+    return _loads(ax, ay, k["fz0"], k["long"], k["lat"], vehicle.fz_floor, k["inv_floor"])
+
+
+def load_coefficients(vehicle) -> dict:
+    """The parameter-only numbers of :func:`normal_loads`: static loads ``fz0`` (4,), the
+    load each wheel gains per m/s² of longitudinal (``long``, (4,)) and lateral (``lat``,
+    (4,)) acceleration [N s²/m], and 1/floor ``inv_floor`` [1/N]."""
     m, h = vehicle.m, vehicle.h
-    a, b = vehicle.a, vehicle.b
-    L = a + b
-    long = m * ax * h / (2 * L)
+    L = vehicle.a + vehicle.b
     share = vehicle.lt_front_share
-    lat_f = m * ay * h * share / vehicle.t_f
-    lat_r = m * ay * h * (1.0 - share) / vehicle.t_r
-    static = static_loads(vehicle)
-    raw = static + jnp.stack([-long - lat_f, -long + lat_f, long - lat_r, long + lat_r])
-    floor = vehicle.fz_floor
-    return floor + floor * jax.nn.softplus((raw - floor) / floor)
+    lon = m * h / (2 * L)
+    lat_f = m * h * share / vehicle.t_f
+    lat_r = m * h * (1.0 - share) / vehicle.t_r
+    return dict(fz0=static_loads(vehicle), long=jnp.stack([-lon, -lon, lon, lon]),
+                lat=jnp.stack([-lat_f, lat_f, -lat_r, lat_r]),
+                inv_floor=1.0 / vehicle.fz_floor)  # fmt: skip
 
 
-def resisting_torque(t_brake, t_roll, t_tire, omega, inertia, tau_lock):
+def _loads(ax, ay, fz0, k_long, k_lat, floor, inv_floor):
+    raw = fz0 + (k_long * ax + k_lat * ay)
+    return floor + floor * jax.nn.softplus((raw - floor) * inv_floor)
+
+
+def resisting_torque(t_brake, t_roll, t_tire, omega, inertia, tau_lock, *, lock_gain=None):
     """Torque the brake and rolling resistance apply against a wheel's spin [N m]
     (docs/model.md §4.7): a regularised stick–slip (Karnopp) law.
 
@@ -154,16 +167,96 @@ def resisting_torque(t_brake, t_roll, t_tire, omega, inertia, tau_lock):
       obeys ω̇ = −ω/τ_lock: it locks and stays locked, and the lock no longer sets a
       stiffness proportional to T_b (the rate is 1/τ_lock whatever the torque).
 
+    ``lock_gain``: I_w/τ_lock [N m s], when computed already (``inertia`` and ``tau_lock``
+    are not read).
+
     Returns:
         (T_res, brake share): the applied torque (sign of T_hold) and the share of it that
         is the brake's, T_b/T_cap (for the energy integrals).
     """
+    if lock_gain is None:
+        lock_gain = inertia / tau_lock
     t_cap = t_brake + t_roll
-    t_hold = t_tire + inertia * omega / tau_lock
+    t_hold = t_tire + omega * lock_gain
     mag = soft_saturate(jnp.abs(t_hold), t_cap)
     t_res = jnp.where(t_hold >= 0.0, mag, -mag)
     share = t_brake / jnp.maximum(t_cap, 1e-9)
     return t_res, share
+
+
+# The vector field's parameter-only numbers, packed (docs/model.md §7.7): a time loop gets
+# them as three small arrays computed once before it, instead of one loop input per
+# derived number (XLA:CPU passes every input of a kernel separately; past 12 a kernel
+# launch allocates), and nothing in the loop body combines parameters alone.
+_SCALARS = (
+    "inv_i_s", "ramp_rate", "floor", "inv_floor", "R_e", "eps_slip2", "bound", "bound_lo",
+    "bound_hi", "bound_k", "v_r2", "inv_L_x", "inv_L_y", "aero", "a11", "a12", "a22",
+    "inv_det", "pitch_k", "C_theta", "b11", "b12", "b22", "inv_det_r", "roll_k", "C_phi",
+    "inv_I_z", "roll_res", "lock_gain", "inv_I_w", "inv_tau_z", "wear_a", "wear_b", "p_eps",
+    "p_eps_b", "v_eps_dep2", "mu_scale", "mu_floor2", "ms_hp", "ms_hr",
+)  # fmt: skip
+_WHEEL_ROWS = ("xs", "ys", "fz0", "long", "lat", "c_x", "c_y", "front", "rear")
+_SCALAR_AT = {n: i for i, n in enumerate(_SCALARS)}
+_WHEEL_AT = {n: i for i, n in enumerate(_WHEEL_ROWS)}
+
+
+@pytree_dataclass
+class FieldConstants:
+    """The parameter-only numbers of :func:`vector_field` (:func:`field_constants`):
+    ``scalars`` (n,) and per-wheel ``wheels`` (m, 4), read by name as attributes, and the
+    friction series ``coeffs`` (of the :class:`~twqd_jax.FrictionTable`)."""
+
+    scalars: jax.Array
+    wheels: jax.Array
+    coeffs: jax.Array
+
+    def __getattr__(self, name):
+        if name in _SCALAR_AT:
+            return self.scalars[..., _SCALAR_AT[name]]
+        if name in _WHEEL_AT:
+            return self.wheels[..., _WHEEL_AT[name], :]
+        raise AttributeError(name)
+
+
+def field_constants(params, table: FrictionTable, maneuver) -> FieldConstants:
+    """Everything :func:`vector_field` needs that depends on neither the state nor the time:
+    derived numbers of ``params``, the friction series of ``table`` and the manoeuvre's
+    ramp rate, packed into a :class:`FieldConstants` (a time loop computes it once)."""
+    veh, tire, rub = params.vehicle, params.tire, params.rubber
+    ms, g, hp, hr = veh.m_s, veh.g, veh.h_p, veh.h_r
+    a11, a12, a22 = veh.m, ms * hp, veh.I_y + ms * hp * hp
+    b11, b12, b22 = veh.m, -ms * hr, veh.I_x + ms * hr * hr
+    bound_lo, bound_hi, bound_k = saturation_knots(tire.slip_bound)
+    loads = load_coefficients(veh)
+    xs, ys = wheel_geometry(veh)
+    fz0 = loads["fz0"]
+    one, zero = jnp.ones_like(veh.m), jnp.zeros_like(veh.m)
+    vals = dict(
+        inv_i_s=1.0 / veh.i_s, ramp_rate=ramp_rate(maneuver.ramp_time), floor=veh.fz_floor,
+        inv_floor=loads["inv_floor"], R_e=veh.R_e, eps_slip2=tire.eps_slip**2,
+        bound=tire.slip_bound, bound_lo=bound_lo, bound_hi=bound_hi, bound_k=bound_k,
+        v_r2=tire.v_r**2, inv_L_x=1.0 / tire.L_x, inv_L_y=1.0 / tire.L_y,
+        aero=0.5 * veh.rho * veh.C_d * veh.A_f, a11=a11, a12=a12, a22=a22,
+        inv_det=1.0 / (a11 * a22 - a12 * a12), pitch_k=ms * g * hp - veh.K_theta,
+        C_theta=veh.C_theta, b11=b11, b12=b12, b22=b22,
+        inv_det_r=1.0 / (b11 * b22 - b12 * b12), roll_k=ms * g * hr - veh.K_phi,
+        C_phi=veh.C_phi, inv_I_z=1.0 / veh.I_z, roll_res=veh.f_r * veh.R_e,
+        lock_gain=veh.I_w / tire.tau_lock, inv_I_w=1.0 / veh.I_w, inv_tau_z=1.0 / veh.tau_z,
+        wear_a=rub.wear_a, wear_b=rub.wear_b, p_eps=rub.p_eps, p_eps_b=rub.p_eps**rub.wear_b,
+        v_eps_dep2=rub.v_eps_deposit**2, mu_scale=table.scale,
+        mu_floor2=lookup_floor2(table.v_floor), ms_hp=ms * hp, ms_hr=ms * hr,
+    )  # fmt: skip
+    rows = dict(
+        xs=xs, ys=ys, fz0=fz0, long=loads["long"], lat=loads["lat"], c_x=tire.cx_coef * fz0,
+        c_y=jnp.stack([tire.cy_coef_front] * 2 + [tire.cy_coef_rear] * 2) * fz0,
+        front=jnp.stack([one, one, zero, zero]), rear=jnp.stack([zero, zero, one, one]),
+    )  # fmt: skip
+    dtype = jnp.result_type(*vals.values(), *rows.values())
+    return FieldConstants(
+        scalars=jnp.stack([jnp.asarray(vals[n], dtype) for n in _SCALARS], axis=-1),
+        wheels=jnp.stack([jnp.asarray(rows[n], dtype) for n in _WHEEL_ROWS], axis=-2),
+        coeffs=jnp.asarray(table.coeffs, dtype),
+    )
 
 
 def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
@@ -171,6 +264,9 @@ def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
     per-wheel quantities at this instant (docs/model.md §4). The stop latch is not applied
     here: the step applies it (:func:`apply_latch`), so ``aux["wear_rate"]`` and
     ``aux["deposit"]`` are those of a moving wheel.
+
+    :func:`vector_field` of :func:`field_constants` (a time loop computes the constants
+    once, :func:`~twqd_jax.model_step`).
 
     Args:
         state: :class:`VehicleState`.  t: time since onset [s].
@@ -185,20 +281,25 @@ def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
         system applies: the driver's demand, or with ``maneuver.anti_lock`` what the
         anti-lock modulator lets through) [N m], and the scalar ``gate``.
     """
-    veh, tire, rub = params.vehicle, params.tire, params.rubber
+    return vector_field(state, t, maneuver, field_constants(params, table, maneuver))
+
+
+def vector_field(state: VehicleState, t, maneuver, k: FieldConstants):
+    """:func:`derivatives` from the packed constants ``k`` (:func:`field_constants`):
+    the equations of docs/model.md §4, every parameter-only number read from ``k``."""
     s = state
     # the driver's inputs at t (docs/model.md §4.2, §4.10): constants or Profiles, ramped
-    steer, tb_f, tb_r = driver_inputs(maneuver, t)
-    delta = steer / veh.i_s
-    zero = jnp.zeros_like(delta)
-    deltas = jnp.stack([delta, delta, zero, zero])
-    t_brake = jnp.stack([tb_f, tb_f, tb_r, tb_r])
+    steer, tb_f, tb_r = driver_inputs(maneuver, t, rate=k.ramp_rate)
+    delta = steer * k.inv_i_s
+    t_brake = tb_f * k.front + tb_r * k.rear
 
-    # kinematics (docs/model.md §4.2)
-    xs, ys = wheel_geometry(veh)
+    # kinematics (docs/model.md §4.2): the front wheels steered by δ, the rear ones not
+    # (cos and sin of the one angle, not of [δ, δ, 0, 0]: the same numbers, half the calls)
+    xs, ys = k.xs, k.ys
     u_i = s.u - ys * s.r
     v_i = s.v + xs * s.r
-    cd, sd = jnp.cos(deltas), jnp.sin(deltas)
+    cd = jnp.cos(delta) * k.front + k.rear
+    sd = jnp.sin(delta) * k.front
     vx = u_i * cd + v_i * sd
     vy = -u_i * sd + v_i * cd
     if maneuver.anti_lock:  # static: runs without ABS trace none of this (docs/model.md §4.11)
@@ -210,62 +311,55 @@ def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
     wheel_speed = jnp.sqrt(u_i * u_i + v_i * v_i + SPEED_EPS**2)
 
     # loads and slips
-    fz = normal_loads(veh, s.ax_lag, s.ay_lag)
-    fz0 = static_loads(veh)
-    c_x = tire.cx_coef * fz0
-    c_y = jnp.stack([tire.cy_coef_front] * 2 + [tire.cy_coef_rear] * 2) * fz0
-    v_sx, v_sy = slide_velocity(vx, vy, s.omega, veh.R_e)
-    v_slide = jnp.sqrt(v_sx * v_sx + v_sy * v_sy + SPEED_EPS**2)  # finite gradient at 0
-    mu = table_friction(table, v_slide)
+    fz = _loads(s.ax_lag, s.ay_lag, k.fz0, k.long, k.lat, k.floor, k.inv_floor)
+    c_x, c_y = k.c_x, k.c_y
+    v_sx, v_sy = slide_velocity(vx, vy, s.omega, k.R_e)
+    # |V_s|², floored (finite gradient at 0): the friction lookup takes the square
+    mu = series_friction(k.coeffs, k.mu_scale, k.mu_floor2, v_sx * v_sx + v_sy * v_sy + SPEED_EPS**2)
+    inv_cap = 1.0 / (3.0 * mu * fz)  # 1/(3 μ F_z): the bound of the slips and the Fiala forces
     sx_ss, sy_ss = bounded_slip(
-        *steady_slip(v_sx, v_sy, s.omega, veh.R_e, tire.eps_slip), fz, mu, c_x, c_y,
-        tire.slip_bound,
+        *steady_slip(v_sx, v_sy, s.omega, k.R_e, k.eps_slip2), fz, inv_cap, c_x, c_y,
+        k.bound, (k.bound_lo, k.bound_hi, k.bound_k),
     )  # fmt: skip
     # relaxation speed: the wheel's whole ground speed (deviation from the published |V_x|, docs/model.md §11.8, see
     # tire.slip_relaxation_rate), so a wheel sliding sideways builds its force
-    v_relax = jnp.sqrt(vx * vx + vy * vy + SPEED_EPS**2)
-    d_slip_x = slip_relaxation_rate(s.slip_x, sx_ss, v_relax, tire.L_x, tire.v_r)
-    d_slip_y = slip_relaxation_rate(s.slip_y, sy_ss, v_relax, tire.L_y, tire.v_r)
-    fx, fy = fiala_forces(s.slip_x, s.slip_y, fz, mu, c_x, c_y)
+    v_relax = relaxation_speed(vx * vx + vy * vy + SPEED_EPS**2, k.v_r2)
+    d_slip_x = slip_relaxation_rate(s.slip_x, sx_ss, v_relax, k.inv_L_x)
+    d_slip_y = slip_relaxation_rate(s.slip_y, sy_ss, v_relax, k.inv_L_y)
+    fx, fy = fiala_forces(s.slip_x, s.slip_y, fz, None, c_x, c_y, inv_cap=inv_cap)
 
     # body forces (docs/model.md §4.4) and equations of motion (docs/model.md §4.5–4.6)
     big_x = fx * cd - fy * sd
     big_y = fx * sd + fy * cd
-    f_aero = 0.5 * veh.rho * veh.C_d * veh.A_f * s.u * jnp.sqrt(s.u * s.u + SPEED_EPS**2)
-    m, ms, g = veh.m, veh.m_s, veh.g
+    f_aero = k.aero * s.u * jnp.sqrt(s.u * s.u + SPEED_EPS**2)
     # [m, ms hp; ms hp, Iy + ms hp²] [ax; θ̈] = [ΣX − F_a; ms g hp θ − Kθ θ − Cθ θ̇]
-    hp, hr = veh.h_p, veh.h_r
     r1 = jnp.sum(big_x) - f_aero
-    r2 = ms * g * hp * s.pitch - veh.K_theta * s.pitch - veh.C_theta * s.pitch_rate
-    a11, a12, a22 = m, ms * hp, veh.I_y + ms * hp * hp
-    det = a11 * a22 - a12 * a12
-    ax = (a22 * r1 - a12 * r2) / det
-    pitch_acc = (a11 * r2 - a12 * r1) / det
+    r2 = k.pitch_k * s.pitch - k.C_theta * s.pitch_rate
+    ax = (k.a22 * r1 - k.a12 * r2) * k.inv_det
+    pitch_acc = (k.a11 * r2 - k.a12 * r1) * k.inv_det
     # [m, −ms hr; −ms hr, Ix + ms hr²] [ay; φ̈] = [ΣY; ms g hr φ − Kφ φ − Cφ φ̇]
     q1 = jnp.sum(big_y)
-    q2 = ms * g * hr * s.roll - veh.K_phi * s.roll - veh.C_phi * s.roll_rate
-    b11, b12, b22 = m, -ms * hr, veh.I_x + ms * hr * hr
-    det_r = b11 * b22 - b12 * b12
-    ay = (b22 * q1 - b12 * q2) / det_r
-    roll_acc = (b11 * q2 - b12 * q1) / det_r
-    r_dot = jnp.sum(xs * big_y - ys * big_x) / veh.I_z
+    q2 = k.roll_k * s.roll - k.C_phi * s.roll_rate
+    ay = (k.b22 * q1 - k.b12 * q2) * k.inv_det_r
+    roll_acc = (k.b11 * q2 - k.b12 * q1) * k.inv_det_r
+    r_dot = jnp.sum(xs * big_y - ys * big_x) * k.inv_I_z
     u_dot = ax + s.v * s.r
     v_dot = ay - s.u * s.r
 
     # wheels (docs/model.md §4.7)
-    roll_torque = veh.f_r * fz * veh.R_e
-    t_res, brake_share = resisting_torque(t_brake, roll_torque, -veh.R_e * fx, s.omega, veh.I_w,
-                                          tire.tau_lock)  # fmt: skip
-    omega_dot = (-veh.R_e * fx - t_res) / veh.I_w
+    t_tire = -(k.R_e * fx)
+    t_res, brake_share = resisting_torque(t_brake, k.roll_res * fz, t_tire, s.omega, None, None,
+                                          lock_gain=k.lock_gain)  # fmt: skip
+    omega_dot = (t_tire - t_res) * k.inv_I_w
     if maneuver.anti_lock:  # the modulator's rate (docs/model.md §4.11)
-        d_release = abs_rate(t_demand, s.abs_release, vx, s.omega, u_dot, omega_dot, veh.R_e)
+        d_release = abs_rate(t_demand, s.abs_release, vx, s.omega, u_dot, omega_dot, k.R_e)
     else:  # a state made for ABS run without it: the modulator's leaf stays as it is
         d_release = None if s.abs_release is None else jnp.zeros_like(s.abs_release)
 
     # path (docs/model.md §4.8), wear (docs/model.md §3.4–5.4), energy terms (docs/model.md §6)
     cy, sy = jnp.cos(s.yaw), jnp.sin(s.yaw)
     power = friction_power(fx, fy, v_sx, v_sy)
-    w_rate = wear_rate(power, rub)
+    w_rate = wear_rate(power, None, coefficients=(k.wear_a, k.wear_b, k.p_eps, k.p_eps_b))
     speed = jnp.sqrt(s.u * s.u + s.v * s.v + SPEED_EPS**2)
 
     d = VehicleState(
@@ -273,22 +367,23 @@ def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
         pitch=s.pitch_rate, pitch_rate=pitch_acc, omega=omega_dot,
         x=s.u * cy - s.v * sy, y=s.u * sy + s.v * cy, yaw=s.r,
         slip_x=d_slip_x, slip_y=d_slip_y,
-        ax_lag=(ax - s.ax_lag) / veh.tau_z, ay_lag=(ay - s.ay_lag) / veh.tau_z,
+        ax_lag=(ax - s.ax_lag) * k.inv_tau_z, ay_lag=(ay - s.ay_lag) * k.inv_tau_z,
         wear=w_rate, path=wheel_speed, distance=speed, moving_time=jnp.ones_like(speed),
         e_brake=jnp.sum(brake_share * t_res * s.omega),
         e_roll=jnp.sum((1.0 - brake_share) * t_res * s.omega),
         e_aero=f_aero * s.u,
-        e_damp=veh.C_theta * s.pitch_rate**2 + veh.C_phi * s.roll_rate**2,
+        e_damp=k.C_theta * s.pitch_rate**2 + k.C_phi * s.roll_rate**2,
         e_fric=power,
-        e_nc=ms * hp * s.pitch_rate * s.v * s.r + ms * hr * s.roll_rate * s.u * s.r,
+        e_nc=k.ms_hp * s.pitch_rate * s.v * s.r + k.ms_hr * s.roll_rate * s.u * s.r,
         gate=jnp.zeros_like(speed), abs_release=d_release,
     )  # fmt: skip
-    slip_ratio = -v_sx / jnp.sqrt(vx * vx + tire.eps_slip**2)
-    slip_angle = jnp.arctan2(vy, jnp.sqrt(vx * vx + tire.eps_slip**2))
+    eps2 = k.eps_slip2
+    slip_ratio = -v_sx / jnp.sqrt(vx * vx + eps2)
+    slip_angle = jnp.arctan2(vy, jnp.sqrt(vx * vx + eps2))
     aux = dict(
         fx=fx, fy=fy, fz=fz, slip_ratio=slip_ratio, slip_angle=slip_angle, mu=mu,
         friction_power=power, wear_rate=w_rate,
-        deposit=deposit_per_metre(w_rate, wheel_speed, rub),
+        deposit=deposit_per_metre(w_rate, wheel_speed, None, v_eps2=k.v_eps_dep2),
         wheel_speed=wheel_speed, brake_torque=t_brake, gate=s.gate,
     )  # fmt: skip
     return d, aux

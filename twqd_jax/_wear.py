@@ -45,21 +45,30 @@ def positive_part(p, width=FLOOR_WIDTH):
     return jnp.where(pos < width, pos * pos / (2.0 * width), pos - 0.5 * width)
 
 
-def wear_rate(power, rubber):
+def wear_rate(power, rubber, *, coefficients=None):
     """Wear rate w = a·((P₊ + P_ε)^b − P_ε^b) [kg/s] (docs/model.md §5.1) from friction power ``power`` [W].
 
     Args:
         power: friction power per wheel [W], any shape.
         rubber: :class:`~twqd_jax._params.RubberParams` (``wear_a`` [kg/(s·W^b)],
             ``wear_b`` [-], ``p_eps`` [W]).
+        coefficients: (a, b, P_ε, P_ε^b) when computed already (``rubber`` is not read).
     """
+    if coefficients is None:
+        coefficients = (rubber.wear_a, rubber.wear_b, rubber.p_eps, rubber.p_eps**rubber.wear_b)
+    a, b, p_eps, p_eps_b = coefficients
     p = positive_part(power)
-    return rubber.wear_a * ((p + rubber.p_eps) ** rubber.wear_b - rubber.p_eps**rubber.wear_b)
+    # (P₊ + P_ε)^b as exp(b·log(·)): XLA:CPU evaluates exp and log inline and vectorised,
+    # a power by a call per element (same value to a few ulp; P₊ + P_ε > 0)
+    return a * (jnp.exp(b * jnp.log(p + p_eps)) - p_eps_b)
 
 
-def deposit_per_metre(rate, wheel_speed, rubber):
-    """Rubber laid per metre of the wheel's own path λ = w / √(|V|² + v_ε²) [kg/m] (docs/model.md §5.4)."""
-    return rate / jnp.sqrt(wheel_speed**2 + rubber.v_eps_deposit**2)
+def deposit_per_metre(rate, wheel_speed, rubber, *, v_eps2=None):
+    """Rubber laid per metre of the wheel's own path λ = w / √(|V|² + v_ε²) [kg/m] (docs/model.md §5.4).
+    ``v_eps2``: v_ε² when computed already (``rubber`` is not read)."""
+    if v_eps2 is None:
+        v_eps2 = rubber.v_eps_deposit**2
+    return rate / jnp.sqrt(wheel_speed**2 + v_eps2)
 
 
 def differences(wear):
