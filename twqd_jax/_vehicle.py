@@ -259,6 +259,20 @@ def field_constants(params, table: FrictionTable, maneuver) -> FieldConstants:
     )
 
 
+def computed_once(*xs):
+    """``xs`` (arrays of one shape) unchanged, computed once in a kernel of their own.
+
+    XLA counts cos, sin, products and sums as cheap and recomputes them, with everything
+    they are built from, inside every kernel that reads them: cos and sin of δ and of the
+    heading (on a CPU a call per element, which also keeps those kernels from being
+    vectorised) and the chassis accelerations, which every RK4 stage after them reads. A
+    sum over a stacked axis is an operation XLA does not duplicate (an optimization
+    barrier does not survive to its fusion pass); adding exact zeros (0·x) leaves every
+    value as it is (x + 0 = x)."""
+    stacked = jnp.stack([jnp.stack(xs), jnp.stack([0.0 * x for x in xs])])
+    return tuple(jnp.sum(stacked, axis=0))
+
+
 def derivatives(state: VehicleState, t, maneuver, params, table: FrictionTable):
     """The vector field of the moving vehicle: time derivative of the state and the
     per-wheel quantities at this instant (docs/model.md §4). The stop latch is not applied
@@ -298,8 +312,9 @@ def vector_field(state: VehicleState, t, maneuver, k: FieldConstants):
     xs, ys = k.xs, k.ys
     u_i = s.u - ys * s.r
     v_i = s.v + xs * s.r
-    cd = jnp.cos(delta) * k.front + k.rear
-    sd = jnp.sin(delta) * k.front
+    c_delta, s_delta = computed_once(jnp.cos(delta), jnp.sin(delta))
+    cd = c_delta * k.front + k.rear
+    sd = s_delta * k.front
     vx = u_i * cd + v_i * sd
     vy = -u_i * sd + v_i * cd
     if maneuver.anti_lock:  # static: runs without ABS trace none of this (docs/model.md §4.11)
@@ -343,6 +358,7 @@ def vector_field(state: VehicleState, t, maneuver, k: FieldConstants):
     ay = (k.b22 * q1 - k.b12 * q2) * k.inv_det_r
     roll_acc = (k.b11 * q2 - k.b12 * q1) * k.inv_det_r
     r_dot = jnp.sum(xs * big_y - ys * big_x) * k.inv_I_z
+    ax, ay, pitch_acc, roll_acc, r_dot = computed_once(ax, ay, pitch_acc, roll_acc, r_dot)
     u_dot = ax + s.v * s.r
     v_dot = ay - s.u * s.r
 
@@ -357,7 +373,7 @@ def vector_field(state: VehicleState, t, maneuver, k: FieldConstants):
         d_release = None if s.abs_release is None else jnp.zeros_like(s.abs_release)
 
     # path (docs/model.md §4.8), wear (docs/model.md §3.4–5.4), energy terms (docs/model.md §6)
-    cy, sy = jnp.cos(s.yaw), jnp.sin(s.yaw)
+    cy, sy = computed_once(jnp.cos(s.yaw), jnp.sin(s.yaw))
     power = friction_power(fx, fy, v_sx, v_sy)
     w_rate = wear_rate(power, None, coefficients=(k.wear_a, k.wear_b, k.p_eps, k.p_eps_b))
     speed = jnp.sqrt(s.u * s.u + s.v * s.v + SPEED_EPS**2)
