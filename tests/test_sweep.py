@@ -445,11 +445,17 @@ def _vmapped_simulate(params, man):
     return sim(man)
 
 
-def _compare_with_trajectories(res, traj):
+# With ABS the modulator's switching amplifies those roundings: measured 1.3e-9 relative
+# on the wear of this ABS case once the vector field read packed constants (the two
+# programs fuse them differently), 5e-17 kg absolute; checked at ABS_RTOL.
+ABS_RTOL = 1e-8
+
+
+def _compare_with_trajectories(res, traj, rtol=RTOL):
     s = res.summary
-    np.testing.assert_allclose(s.stopping_distance, traj.stopping_distance, rtol=RTOL)
-    np.testing.assert_allclose(s.stop_time, traj.stop_time, rtol=RTOL)
-    np.testing.assert_allclose(s.total_wear, traj.wear[:, -1], rtol=RTOL)
+    np.testing.assert_allclose(s.stopping_distance, traj.stopping_distance, rtol=rtol)
+    np.testing.assert_allclose(s.stop_time, traj.stop_time, rtol=rtol)
+    np.testing.assert_allclose(s.total_wear, traj.wear[:, -1], rtol=rtol)
     assert s.finite.all() and s.stopped.all()
     np.testing.assert_array_equal(s.stopped, traj.stopped)
 
@@ -502,7 +508,7 @@ def test_sweep_with_anti_lock_equals_simulate_with_abs(tmp_path):
                       brake_torque_rear=tj.Profile(tile(press.times), tile(press.values)),
                       steering_wheel_angle=np.zeros(4), ramp_time=np.zeros(4))  # fmt: skip
     traj = _vmapped_simulate(params, sim)
-    _compare_with_trajectories(res, traj)
+    _compare_with_trajectories(res, traj, rtol=ABS_RTOL)
     # the case exercises the controller: the applied torque falls well below the demand
     assert np.min(traj.brake_torque[1, 100:300, 0]) < 0.8 * 3000.0
     assert res.anti_lock and res.inputs["anti_lock"].all()
