@@ -305,11 +305,11 @@ def test_pedal_applied_over_0_6_s_v0_within_2_percent():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured (release at 2.075 s, stop 3.075 s): v0 19.18 m/s (+6.6%; "
-                   "the constant fit 17.50 [16.22, 18.86], −2.8%) and no release found: the "
-                   "front knots stay at 1030–1960 N m over 0–2.35 s, the fit explains the "
-                   "faint rolling end with a higher v0 (it warns: v0 and the torques trade "
-                   "off, residuals structured, no convergence at the 150-iteration cap)",
+@pytest.mark.xfail(reason="measured (release at 2.075 s, stop 3.075 s): v0 19.18-19.49 m/s "
+                   "(+6.6 to +8.3%, moved by rounding: every fit stops at its iteration cap; "
+                   "the constant fit 17.50 [16.22, 18.86]) and no release found: the knots "
+                   "stay near the locking level over 0-2.35 s, a local optimum (from a start "
+                   "at the truth the same loss is 20% lower; docs/model.md §8.17)",
                    strict=False)
 def test_release_time_within_0_15_s_and_v0_within_2_percent():
     # (b): locked braking, then the torques drop to a third (the wheels roll again) 1 s
