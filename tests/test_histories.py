@@ -290,7 +290,9 @@ def test_history_fit_outside_the_constant_fits_interval_is_flagged():
 
 @pytest.mark.slow
 def test_pedal_applied_over_0_6_s_v0_within_2_percent():
-    # measured: v0 20.32 m/s (+1.6%) against the constant fit's 20.65 [20.56, 20.84]; the
+    # measured: v0 20.32 m/s (+1.6%) against the constant fit's 20.65 [20.56, 20.84]
+    # (after the step's rework for XLA, equal to rounding: 20.09, +0.5%, against 21.12
+    # [20.14, 22.13]: the capped fits move with rounding); before the rework the
     # front knots 209, 1181, 1600 N m at 0, 0.46, 0.91 s (truth 0, 1064, 1400)
     # (a): the torques rise linearly over 0.6 s (a shape the knots, spread over the whole
     # stop, represent only approximately); v0 within 2% (the tolerance)
