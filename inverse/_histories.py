@@ -63,7 +63,7 @@ import twqd_jax as tj
 
 from ._diagnostics import ar1_estimate, significant_rho
 from ._loss import simulate_marks, weighted_residuals, whiten
-from ._problem import DEFAULT_BOUNDS, _assemble, sigmoid_np
+from ._problem import DEFAULT_BOUNDS, _assemble, sigmoid_np, z_from_theta
 
 # the Maneuver fields that accept a tj.Profile (docs/model.md §4.10; not public in twqd_jax)
 PROFILE_NAMES = ("steering_wheel_angle", "brake_torque_front", "brake_torque_rear")
@@ -235,6 +235,12 @@ class HistoryProblem:
     def theta(self, x):
         return np.asarray(_theta(jnp.asarray(x), self.c["lo"], self.c["hi"]))
 
+    def noise(self):
+        """(s², ρ): the readings' noise level and AR(1) correlation the data are weighted
+        with now (w_data = 1/s)."""
+        d = self.c["data"]
+        return float(1.0 / np.asarray(d["w_data"]) ** 2), float(d["rho"])
+
 
 def _lbfgs(hp, x0, lam, max_iter, say, hold=None):
     """Minimise the history loss at weight ``lam`` from x0 with optax L-BFGS; the
@@ -348,8 +354,7 @@ def respan(hp, x, times, t_end):
         th[j:j + k] = np.interp(new_times[n], times[n], th[j:j + k])
         j += k
     hp.c = dict(hp.c, times={n: jnp.asarray(v, jnp.float64) for n, v in new_times.items()})
-    u = np.clip((th - hp.lo) / (hp.hi - hp.lo), 1e-6, 1 - 1e-6)
-    return np.log(u) - np.log1p(-u), new_times
+    return z_from_theta(th, hp.lo, hp.hi, clip=1e-6), new_times
 
 
 def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
@@ -410,8 +415,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
     if LOCK_START and not bool(prob.base.anti_lock):  # (with ABS: a demand the modulator caps)
         start_k = lock_level_start(hp, th_other, hist, times, start_k, t_end, dt)
     th0 = np.concatenate([th_other] + [start_k[n] for n in hist])
-    x_range = np.clip((th0 - hp.lo) / (hp.hi - hp.lo), 1e-4, 1 - 1e-4)
-    x0 = np.log(x_range) - np.log1p(-x_range)
+    x0 = z_from_theta(th0, hp.lo, hp.hi, clip=1e-4)
     m = prob.m
     p = x0.size
     D = hp.D
@@ -489,8 +493,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
     for _ in range(3):
         x, opt_info = _lbfgs(hp, x, lam, max_iter, say)
         n_fits += 1
-        s2_old = float(1.0 / np.asarray(hp.c["data"]["w_data"]) ** 2)
-        rho_old = float(hp.c["data"]["rho"])
+        s2_old, rho_old = hp.noise()
         noise.append(renoise(x))
         lam1 = lam
         if smoothness is None:
@@ -558,8 +561,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         gcv_optimum=None if scores1 is None else scores1.tolist(),
         knot_times_end_s=t_end, optimizer="optax.lbfgs (zoom line search)",
         staged=staged, lock_level_start=bool(LOCK_START and not prob.base.anti_lock),
-        noise_s2=float(1.0 / np.asarray(hp.c["data"]["w_data"]) ** 2),
-        noise_rho=float(hp.c["data"]["rho"]), noise_history=[list(v) for v in noise],
+        noise_s2=hp.noise()[0], noise_rho=hp.noise()[1], noise_history=[list(v) for v in noise],
         iterations=opt_info["iterations"], converged=opt_info["converged"],
         loss=opt_info["loss"], fits=n_fits, data_loss=0.5 * float(rd @ rd),
         setup_time_s=t_setup, fit_time_s=t_fit, wall_time_s=time.perf_counter() - t0,

@@ -126,10 +126,10 @@ def observation_horizon(obs: MarkObservation, base: tj.Maneuver) -> float:
 # ---------------------------------------------------------------------------------------
 # the bounded reparametrisation
 # ---------------------------------------------------------------------------------------
-def z_from_theta(theta, lo, hi):
-    """Solver coordinates z of physical unknowns ``theta`` (NumPy; the logit, clipped just
-    inside the bounds)."""
-    x = np.clip((theta - lo) / (hi - lo), 1e-9, 1 - 1e-9)
+def z_from_theta(theta, lo, hi, clip=1e-9):
+    """Solver coordinates z of physical unknowns ``theta`` (NumPy; the logit, clipped
+    ``clip`` of the range inside the bounds)."""
+    x = np.clip((theta - lo) / (hi - lo), clip, 1 - clip)
     return np.log(x) - np.log1p(-x)
 
 
