@@ -17,6 +17,7 @@ import inverse
 import twqd_jax as tj
 import inverse._histories as H
 from inverse._histories import check_profiles, second_difference, smoothness_rows
+from inverse._problem import z_from_theta
 
 jax.config.update("jax_enable_x64", True)
 
@@ -110,8 +111,7 @@ def test_knots_placed_anew_keep_the_history():
     _, _, hp, times, t_end = _history_problem(truth, 5)
     vals = np.array([100.0, 900.0, 1400.0, 1200.0, 300.0, 80.0, 500.0, 700.0, 650.0, 60.0])
     th = np.concatenate([[16.0], vals])
-    u = (th - hp.lo) / (hp.hi - hp.lo)
-    x = np.log(u) - np.log1p(-u)
+    x = z_from_theta(th, hp.lo, hp.hi)
     x2, times2 = H.respan(hp, x, times, 1.5 * t_end)
     th2 = hp.theta(x2)
     assert th2[0] == pytest.approx(16.0, rel=1e-9)
@@ -290,10 +290,10 @@ def test_history_fit_outside_the_constant_fits_interval_is_flagged():
 
 @pytest.mark.slow
 def test_pedal_applied_over_0_6_s_v0_within_2_percent():
-    # measured: v0 20.32 m/s (+1.6%) against the constant fit's 20.65 [20.56, 20.84]
-    # (after the step's rework for XLA, equal to rounding: 20.09, +0.5%, against 21.12
-    # [20.14, 22.13]: the capped fits move with rounding); before the rework the
-    # front knots 209, 1181, 1600 N m at 0, 0.46, 0.91 s (truth 0, 1064, 1400)
+    # measured before the step's rework for XLA: v0 20.32 m/s (+1.6%) against the
+    # constant fit's 20.65 [20.56, 20.84], the front knots 209, 1181, 1600 N m at 0, 0.46,
+    # 0.91 s (truth 0, 1064, 1400); after it (equal results to rounding): 20.09 (+0.5%)
+    # against 21.12 [20.14, 22.13] — the capped fits move with rounding
     # (a): the torques rise linearly over 0.6 s (a shape the knots, spread over the whole
     # stop, represent only approximately); v0 within 2% (the tolerance)
     press_f = tj.Profile([0.0, 0.6], [0.0, 1400.0])
