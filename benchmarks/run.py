@@ -993,7 +993,9 @@ def bench_reconstruction_jacobian(tab, quick):
     out = {}
     for k in (4,) if quick else (3, 4):
         names, truth = RECON_UNKNOWNS[k]
-        prob = Problem(obs, tj.default_params(), unknowns=names)
+        # the k unknowns alone: with the default priors the problem would also fit their
+        # nuisances (mu_scale, m, wear law, ...), so theta must not be just these k
+        prob = Problem(obs, tj.default_params(), unknowns=names, default_priors=False)
         theta = jnp.asarray(truth, jnp.float64)
         fwd_loop, tc_l = timed_compile(jax.jit(prob.residuals), theta)
         fwd_inline, tc_i = timed_compile(jax.jit(lambda th: prob.residuals(th, stage_loop=False)),
@@ -1012,6 +1014,18 @@ def bench_reconstruction_jacobian(tab, quick):
                 t_j / t_f, "×", f"{t_j * 1e3:.0f} ms; compile {tc_j:.1f} s; against the faster "
                 f"forward variant (vs the stage-loop forward: {t_j / t_l:.2f}×)")  # fmt: skip
         out[k] = t_j / t_f
+    # what `twqd reconstruct` differentiates: the 3 caller's unknowns and the nuisances of
+    # the default priors, at their means (information; the target is for 4 unknowns)
+    names, truth = RECON_UNKNOWNS[3]
+    prob = Problem(obs, tj.default_params(), unknowns=names)
+    theta = jnp.asarray(list(truth) + [pr.mean for pr in prob.priors], jnp.float64)
+    fwd, _ = timed_compile(jax.jit(prob.residuals), theta)
+    jac, tc_j = timed_compile(jax.jit(prob.jacobian), theta)
+    t_f, t_j = median_time(lambda: fwd(theta)), median_time(lambda: jac(theta))
+    tab.add("jacobian", f"reconstruction residual Jacobian (jacfwd), {len(prob.names)} unknowns "
+            "(3 + the default priors' nuisances) / forward", t_j / t_f, "×",
+            f"{t_j * 1e3:.0f} ms against {t_f * 1e3:.1f} ms; compile {tc_j:.1f} s; the "
+            "Jacobian `twqd reconstruct` evaluates once per LM iteration and start")  # fmt: skip
     return out
 
 

@@ -197,6 +197,9 @@ def residuals_theta(theta, data, *, names, n_steps, impact=False, axis_name=None
     ``f`` cell means [kg/m], ``r_data`` the readings' residuals before whitening and
     weighting, ``gate``, ``path_end`` [m], ``steps``, ``speed_end`` [m/s].
     """
+    if jnp.shape(theta) != (len(names),):  # (static: checked once, at trace time)
+        raise ValueError(f"theta must hold one value per unknown, {len(names)} in the order "
+                         f"{', '.join(names)}; got shape {jnp.shape(theta)}")
     man, p, table, anchor = _assemble(theta, names, data)
     f, info = simulate_marks(
         p, man, table, data["wheel"], data["lo"], data["hi"], dt=data["dt"], n_steps=n_steps,

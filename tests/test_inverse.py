@@ -130,6 +130,17 @@ def test_loss_gradient_matches_finite_differences(clean, params):
     assert phi[0] == pytest.approx(float(prob.loss(x)), rel=1e-10)
 
 
+def test_problem_refuses_theta_of_the_wrong_length(clean, params):
+    # with the default priors the unknowns include the nuisances (mu_scale, m, ...): a
+    # theta of the caller's three values alone used to be read past its end under jit
+    # (JAX clamps the index) and evaluated nonsense (mu_scale = the last torque) silently
+    prob = inverse.Problem(clean, params, known=KNOWN, pad_to=PAD)
+    assert len(prob.names) > 3
+    with pytest.raises(ValueError, match=r"theta must hold one value per unknown, \d+ in the "
+                                         r"order v0, brake_torque_front"):
+        prob.residuals(np.array([15.6, 760.0, 420.0]))
+
+
 # ---------------------------------------------------------------------------------------
 # 6: every refusal of load_marks
 # ---------------------------------------------------------------------------------------
