@@ -41,13 +41,20 @@ from ._problem import dtheta_dz, residuals_z, theta_from_z, z_from_theta
 
 MAX_ITER = 40  # iteration cap of the final stage
 GTOL = 1e-6  # scaled-gradient (cosine) tolerance
-FTOL = 1e-10  # relative loss change of an accepted step
+# relative loss change of an accepted step: 1e-6 of a loss that, weighted by the noise
+# level, is ½χ² ≈ m/2 ≈ 100–200 moves the loss by ~1e-4, i.e. the estimate by ~0.01 of its
+# standard deviation (a change of ½χ² by ½ is one standard deviation); 1e-10 made LM crawl
+# along the mark-length valley to its cap (example: 34–40 iterations a refit, now 12–14)
+FTOL = 1e-6
 XTOL = 1e-9  # relative step in z
 GUIDE_ITER = 25  # iteration cap of the guided first stage
 GUIDE_TOL = dict(gtol=1e-5, ftol=1e-6, xtol=1e-7)  # looser tolerances of the first stage
 START_AXIS = "start"  # name of the vmap over the starts (see inverse._loss.simulate_marks)
 AGREE = 3  # starts converged to the same best loss that end the search
-AGREE_RTOL = 1e-6  # relative loss difference within which converged starts agree
+# relative loss difference within which converged starts agree: 1e-4 of ½χ² ≈ 100–200 is
+# 0.01–0.02, the loss change of a step of ~0.15 standard deviations (at 1e-6, starts at the
+# same optimum differed by more and the search ran on to the last start's cap)
+AGREE_RTOL = 1e-4
 
 
 # ---------------------------------------------------------------------------------------
