@@ -394,6 +394,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
                              for g, sl in prob.row_groups().items()])  # fmt: skip
     unc = tj.gauss_newton_uncertainty(J_all, r_rows, names, theta, residual_variance=1.0)
     cov = unc.covariance
+    cov_laplace = np.array(cov, float)
     # intervals in the solver's bounded coordinates, so they respect the bounds
     var_z = np.diag(cov) / dz**2
     sd_z = np.sqrt(np.maximum(var_z, 0.0))
@@ -432,24 +433,34 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
     if prob.impact:
         g = out["aux"]["dspeed"][best] / dz
         v_imp = float(out["aux"]["speed_end"][best])
-        var = float(g @ cov @ g)
+        # the local (Laplace) variance and its exact split by row group; with the
+        # profile's v0 row and column, and the change along the profile, it only grows
+        var_local = float(g @ cov_laplace @ g)
+        shares = {k: float(v[0]) for k, v in _budget(groups, cov_laplace, grad=g).items()}
+        var = max(float(g @ cov @ g), var_local)
         sd = float(np.sqrt(max(var, 0.0)))
         if prof is not None:
             # the impact speed along the v0 profile, at the ends of v0's interval
             ends = np.interp(prof_info["ci95"], prof["v0"],
                              np.where(np.isfinite(prof["speed_end"]), prof["speed_end"], v_imp))
             sd_prof = float(abs(ends[1] - ends[0])) / (2.0 * Z95)
+            prof_info["impact_speed_local_std"] = float(np.sqrt(max(var_local, 0.0)))
             if sd_prof > sd:
                 g = g * (sd_prof / sd) if sd > 0 else g
                 var, sd = sd_prof**2, sd_prof
+            if var > var_local:
+                # the excess over the local variance is v0's uncertainty carried along
+                # the profile: it has v0's budget (docs/model.md §8.16)
+                w = var_local / var if np.isfinite(var_local) else 0.0
+                shares = {k: w * shares.get(k, 0.0) + (1.0 - w) * budget["v0"].get(k, 0.0)
+                          for k in dict.fromkeys(list(shares) + list(budget["v0"]))}
         values[IMPACT_SPEED] = v_imp
         reported.append(IMPACT_SPEED)
         std = np.concatenate([std, [sd]])
         ci95 = np.vstack([ci95, [[max(v_imp - Z95 * sd, 0.0), v_imp + Z95 * sd]]])
         cg = cov @ g
         cov_rep = np.block([[cov_rep, cg[:, None]], [cg[None, :], np.array([[var]])]])
-        sh = _budget(groups, cov, grad=g)
-        budget[IMPACT_SPEED] = {k: float(v[0]) for k, v in sh.items() if float(v[0]) > 0 or k == NOISE}
+        budget[IMPACT_SPEED] = {k: v for k, v in shares.items() if v > 0 or k == NOISE}
         if float(out["aux"]["gate"][best]) < 0.5:
             warnings.append(f"the fitted vehicle stopped before the impact point "
                             f"{prob.impact_at:.2f} m")  # fmt: skip

@@ -237,6 +237,15 @@ def test_impact_case_recovered_with_its_budget(impact_fit, impact_obs):
     d = rec.to_dict()
     assert d["unknowns"]["impact_speed"]["unit"] == "m/s"
     assert d["unknowns"]["v0"]["budget"]["measurement noise"] > 0
+    # the impact speed's budget follows its variance (docs/model.md §8.16): where the
+    # profile of v0 widened its std, the excess (a share 1 − w of the variance) is split as
+    # v0's budget, so each share is at least (1 − w) times v0's; 1e-12 is rounding
+    sd = rec.std[rec.unknowns.index("impact_speed")]
+    sd_local = rec.info["profile_v0"]["impact_speed_local_std"]
+    assert sd > sd_local  # this case: 1.56 against 0.76 m/s, so the check below bites
+    w = (sd_local / sd) ** 2
+    for k, share in rec.budget["v0"].items():
+        assert rec.budget["impact_speed"].get(k, 0.0) >= (1 - w) * share - 1e-12, k
 
 
 def test_v0_interval_is_its_profile_likelihood_interval(impact_fit):
