@@ -51,7 +51,7 @@ import numpy as np  # noqa: E402
 import twqd_jax as tj  # noqa: E402
 from twqd_jax import GATE_DONE, friction_table, initial_state  # noqa: E402
 from twqd_jax import _integrate  # noqa: E402
-from twqd_jax._simulate import _as_dtype, _simulate_impl, _simulate_jit  # noqa: E402
+from twqd_jax._simulate import _as_dtype, _simulate_core, _simulate_jit  # noqa: E402
 
 from . import reference_numpy as ref  # noqa: E402
 
@@ -956,7 +956,9 @@ def _residual_fn(n_unknowns):
             v0, tf, tr = theta[0], theta[1], theta[2]
             steer = man0.steering_wheel_angle
         man = tj.Maneuver(v0, steer, tf, tr, man0.ramp_time)
-        return _simulate_impl(params, man, table, dt, N_STEPS)
+        # tj.simulate's jitted core: values from the inlined stages, derivatives through
+        # its custom_jvp rule (the stage loop; docs/model.md §7.7)
+        return _simulate_core(params, man, table, dt, N_STEPS)
 
     def features(traj):
         return jnp.concatenate([traj.deposit[::50].ravel() * 1e6, traj.stopping_distance[None]])

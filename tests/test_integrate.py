@@ -100,7 +100,9 @@ def test_checkpoint_modes_give_the_same_gradient(vehicle_case):
 
     def dist(v0, mode):
         m = man.replace(v0=v0)
-        step = tj.model_step(m, params, table)
+        # the stage loop (one copy of the vector field) compiles the three gradients
+        # about 3× faster; the checkpointing under test is the same for either layout
+        step = tj.model_step(m, params, table, stage_loop=True)
         f, _, _, _ = tj.run_steps(step, tj.initial_state(params, v0), 200, dt,
                                   moving=tj.still_moving, reverse=True, checkpoint=mode)  # fmt: skip
         return f.distance

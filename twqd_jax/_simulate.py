@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import types
 from collections import OrderedDict
@@ -9,6 +10,7 @@ from collections import OrderedDict
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 from jax.flatten_util import ravel_pytree
 
 from ._inputs import PROFILE_FIELDS, Profile, input_anchor_terms
@@ -165,8 +167,9 @@ def carry_anchor(maneuver, table):
     return 0.0 * (sum(input_anchor_terms(maneuver)) + table.scale)
 
 
-def _simulate_impl(params, maneuver, table, dt, n_steps):
-    """The jitted body of :func:`simulate` (static ``n_steps``).
+def _simulate_impl(params, maneuver, table, dt, n_steps, *, stage_loop: bool = False):
+    """The jitted body of :func:`simulate` (static ``n_steps``; ``stage_loop`` as in
+    :func:`model_step`: :func:`_simulate_core` takes its derivatives with it).
 
     The time loop (:func:`~twqd_jax._integrate.run_steps` in reverse mode: blocks of
     steps, those after the stop skipped) stores only the state per step (one packed row);
@@ -181,8 +184,8 @@ def _simulate_impl(params, maneuver, table, dt, n_steps):
     s0 = initial_state(params, maneuver.v0, anti_lock=maneuver.anti_lock)
     _, unravel = ravel_pytree(s0)
     final, _, rows, _ = run_steps(
-        model_step(maneuver, params, table), s0, n_steps, dt, moving=still_moving,
-        record=lambda state, aux: ravel_pytree(state)[0], reverse=True,
+        model_step(maneuver, params, table, stage_loop=stage_loop), s0, n_steps, dt,
+        moving=still_moving, record=lambda state, aux: ravel_pytree(state)[0], reverse=True,
     )  # fmt: skip
     states = jax.vmap(unravel)(rows)
     t = jnp.arange(n_steps + 1, dtype=dt.dtype) * dt
@@ -204,7 +207,40 @@ def _simulate_impl(params, maneuver, table, dt, n_steps):
     )  # fmt: skip
 
 
-_simulate_jit = jax.jit(_simulate_impl, static_argnames=("n_steps",))
+@functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
+def _simulate_core(params, maneuver, table, dt, n_steps):
+    """:func:`_simulate_impl` whose values come from the four inlined RK4 stages and whose
+    derivatives (``jvp``, ``jacfwd``, ``grad``: reverse mode transposes this rule) from
+    the program with the stages in an inner loop, one copy of the vector field. The two
+    agree to rounding. Measured (``python -m benchmarks.derivatives``, paper case at
+    2 ms, float64, 2 cores): ``jit(jacfwd)`` over 4 inputs compiles in 6.8 s and runs in
+    0.12 s against 33.0 s and 0.37 s with the stages inlined throughout, ``jit(grad)``
+    of one wear compiles in 10.7 s against 39.1 s; values run as fast as before
+    (docs/model.md §7.7)."""
+    return _simulate_impl(params, maneuver, table, dt, n_steps)
+
+
+def _simulate_core_jvp(n_steps, primals, tangents):
+    # only the inputs that carry a tangent are differentiated: the others (symbolic zeros)
+    # are closed over, so the tangent program holds no products with zero tangents
+    leaves, tree = jax.tree_util.tree_flatten(primals)
+    zero = lambda t: isinstance(t, SymbolicZero)  # noqa: E731
+    tleaves = jax.tree_util.tree_leaves(tangents, is_leaf=zero)
+    live = [not zero(t) for t in tleaves]
+
+    def impl(*xs):
+        it = iter(xs)
+        full = [next(it) if keep else x for x, keep in zip(leaves, live)]
+        return _simulate_impl(*tree.unflatten(full), n_steps, stage_loop=True)
+
+    return jax.jvp(impl, [x for x, keep in zip(leaves, live) if keep],
+                   [t for t, keep in zip(tleaves, live) if keep])  # fmt: skip
+
+
+_simulate_core.defjvp(_simulate_core_jvp, symbolic_zeros=True)
+
+
+_simulate_jit = jax.jit(_simulate_core, static_argnums=(4,))
 
 
 # ---------------------------------------------------------------------------------------
