@@ -1,5 +1,35 @@
-"""Accuracy tests run in float64; the library itself never flips this switch."""
+"""Accuracy tests run in float64; the library itself never flips this switch.
+
+Compiled programs are shared by the processes of one test run — the pytest-xdist
+workers, and the notebook kernels, command-line runs and multi-process sweeps the tests
+start — through JAX's persistent compilation cache, in a folder made for the run and
+removed after it: otherwise each worker compiles the same reconstruction solver and
+simulation for itself (measured: one validation case 80 s with an empty cache, 44 s with
+the programs another process had compiled). A ``JAX_COMPILATION_CACHE_DIR`` set by the
+caller is used instead, and kept.
+"""
+
+import os
+import shutil
+import tempfile
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
+
+_OWN_CACHE = None  # the folder this process made (the controller), removed at the end
+
+
+def pytest_configure(config):
+    global _OWN_CACHE
+    if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+        # set in the environment so that workers and subprocesses started later inherit it
+        _OWN_CACHE = tempfile.mkdtemp(prefix="twqd-jax-tests-xla-cache-")
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = _OWN_CACHE
+    jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+
+
+def pytest_unconfigure(config):
+    if _OWN_CACHE is not None:
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)
+        os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
