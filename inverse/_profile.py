@@ -204,15 +204,11 @@ def profile_median(v, loss) -> float:
     return float(np.interp(0.5 * cdf[-1], cdf, fine))
 
 
-def profile_interval(v, loss, lo_bound, hi_bound):
-    """95% profile-likelihood interval of v0 from grid points ``v`` (sorted) and their
-    misfit ``loss``: the outermost crossings of 2ΔL = χ²₁(0.95) on each side of the
-    minimum, the signed root √(2ΔL) interpolated linearly between grid points.
-
-    Returns:
-        (lo, hi, closed_lo, closed_hi): the interval [m/s] and whether each side crossed
-        within the grid (if not, that end is the last grid point, or the bound).
-    """
+def _sides(v, loss):
+    """Per side of the profile's minimum (lower, upper): the crossing of 2ΔL = χ²₁(0.95)
+    (the signed root √(2ΔL) interpolated linearly), whether the side crossed within the
+    grid, and the grid indices from the minimum out to the first point beyond the crossing
+    (to the last point when the side did not cross): the points the end rests on."""
     v = np.asarray(v, float)
     dl = np.asarray(loss, float) - float(np.nanmin(loss))
     i0 = int(np.nanargmin(loss))
@@ -230,13 +226,25 @@ def profile_interval(v, loss, lo_bound, hi_bound):
         nxt = [a for a in idx if (a > inside if idx[-1] > idx[0] else a < inside)]
         nxt = [a for a in nxt if np.isfinite(root[a]) and root[a] >= c]
         if not nxt:
-            return v[inside], False
+            return v[inside], False, idx[: idx.index(inside) + 1]
         b = nxt[0]
         t = (c - root[inside]) / max(root[b] - root[inside], 1e-300)
-        return v[inside] + t * (v[b] - v[inside]), True
+        return v[inside] + t * (v[b] - v[inside]), True, idx[: idx.index(b) + 1]
 
-    lo, closed_lo = side(list(range(i0, -1, -1)))
-    hi, closed_hi = side(list(range(i0, len(v))))
+    return side(list(range(i0, -1, -1))), side(list(range(i0, len(v))))
+
+
+def profile_interval(v, loss, lo_bound, hi_bound):
+    """95% profile-likelihood interval of v0 from grid points ``v`` (sorted) and their
+    misfit ``loss``: the outermost crossings of 2ΔL = χ²₁(0.95) on each side of the
+    minimum, the signed root √(2ΔL) interpolated linearly between grid points.
+
+    Returns:
+        (lo, hi, closed_lo, closed_hi): the interval [m/s] and whether each side crossed
+        within the grid (if not, that end is the last grid point, or the bound).
+    """
+    v = np.asarray(v, float)
+    (lo, closed_lo, _), (hi, closed_hi, _) = _sides(v, loss)
     if not closed_lo and v[0] <= lo_bound * (1 + 1e-9):
         lo = lo_bound
     if not closed_hi and v[-1] >= hi_bound * (1 - 1e-9):
@@ -244,4 +252,26 @@ def profile_interval(v, loss, lo_bound, hi_bound):
     return float(lo), float(hi), closed_lo, closed_hi
 
 
-__all__ = ["CHI2_95", "profile_interval", "profile_median", "profile_v0"]
+def unconverged_ends(v, loss, converged) -> dict:
+    """The ends of :func:`profile_interval` that rest on a refit which did not converge.
+
+    A refit stopped short of its optimum over-states the profile there (the profile is
+    the minimum over the other unknowns), so an end whose points — the grid's minimum,
+    the points out to the crossing and the first point beyond it — include such a refit
+    may lie too close to the estimate, and the minimum itself may not be the profile's.
+
+    Returns:
+        dict ``"lower"``/``"upper"`` → the v0 [m/s] of the first such refit from the
+        minimum outwards, for each end that rests on one.
+    """
+    v = np.asarray(v, float)
+    conv = np.asarray(converged, bool)
+    out = {}
+    for name, (_, _, idx) in zip(("lower", "upper"), _sides(v, loss)):
+        bad = [a for a in idx if not conv[a]]
+        if bad:
+            out[name] = float(v[bad[0]])
+    return out
+
+
+__all__ = ["CHI2_95", "profile_interval", "profile_median", "profile_v0", "unconverged_ends"]

@@ -25,7 +25,7 @@ from ._loss import DEFAULT_FLOOR, DEFAULT_REL, whiten
 from ._observations import DEFAULT_DT
 from ._priors import IMPACT_SPEED
 from ._histories import check_profiles, fit_histories, merge
-from ._profile import profile_interval, profile_v0
+from ._profile import profile_interval, profile_v0, unconverged_ends
 from ._problem import DEFAULT_UNKNOWNS, FRICTION_SCALE, NOISE, Problem, _assemble, dtheta_dz, \
     sigmoid_np, theta_from_z, z_from_theta
 from ._result import Reconstruction
@@ -427,6 +427,10 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
                 warnings.append(f"the profile of v0 did not rise to its 95% level on the "
                                 f"{name} side within the grid: that end of the interval "
                                 f"is a bound, not an estimate")  # fmt: skip
+        for name, v_bad in unconverged_ends(prof["v0"], prof["loss"], prof["converged"]).items():
+            warnings.append(f"the {name} end of v0's 95% interval rests on a profile refit "
+                            f"that did not converge (at v0 = {v_bad:.2f} m/s): the profile "
+                            f"may lie lower there and the interval be too narrow")  # fmt: skip
     values = dict(zip(names, (float(x) for x in theta)))
     reported = list(names)
     cov_rep = np.array(cov, float)

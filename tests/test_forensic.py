@@ -19,7 +19,7 @@ from inverse._diagnostics import ar1_estimate, runs_z, significant_rho
 from inverse._loss import simulate_marks, whiten
 from inverse._priors import resolve_priors
 from inverse._problem import residuals_theta
-from inverse._profile import CHI2_95, profile_interval, profile_median
+from inverse._profile import CHI2_95, profile_interval, profile_median, unconverged_ends
 from twqd_jax.cli import main
 
 IMPACT_MARKS = inverse.EXAMPLE_IMPACT_MARKS
@@ -149,6 +149,25 @@ def test_profile_interval_spans_a_flat_bumpy_valley_and_flags_an_open_side():
     assert 20.0 < lo < 21.0 and 26.0 < hi < 27.0 and closed_lo and closed_hi
     lo, hi, closed_lo, closed_hi = profile_interval(v[:7], dl[:7], 1.0, 70.0)
     assert hi == 25.0 and not closed_hi and closed_lo
+
+
+def test_an_interval_end_resting_on_an_unconverged_refit_is_named():
+    """The profile of validation case 4 as measured (docs/model.md §8.16): its upper end
+    was closed by a refit at 21.96 m/s that stopped at ΔL = 571 without converging, and
+    the lowest point itself had not converged; both ends are named. On the same grid
+    with every refit converged, none is; a refit beyond the end's first outside point
+    does not count (the end does not rest on it)."""
+    v = np.array([20.673, 20.882, 21.091, 21.425, 21.960])
+    dl = np.array([18.145, 15.285, 12.088, 0.0, 570.712])
+    conv = np.array([False, True, False, False, False])
+    bad = unconverged_ends(v, dl, conv)
+    assert set(bad) == {"lower", "upper"} and bad["upper"] == pytest.approx(21.425)
+    assert unconverged_ends(v, dl, np.ones(5, bool)) == {}
+    quad = 0.5 * ((v - 21.3) / 0.1) ** 2
+    # 20.673 lies past the lower end's first outside point (20.882; ΔL is taken about
+    # the grid's lowest point, 21.425)
+    assert unconverged_ends(v, quad, v > 20.7) == {}
+    assert unconverged_ends(v, quad, v < 21.9) == {"upper": pytest.approx(21.96)}
 
 
 def test_profile_median_of_a_symmetric_and_of_a_one_sided_valley():
