@@ -123,8 +123,7 @@ def _acc_summary(final, acc, vehicle) -> ScenarioSummary:
     return run_summary(final, mdiff, peak_r, max_beta, max_yaw, stopped_at(final, vehicle))
 
 
-def summary_run(params, maneuver, table, dt, n_steps: int, *, axis_name=None,
-                stage_loop: bool = True) -> ScenarioSummary:
+def summary_run(params, maneuver, table, dt, n_steps: int, *, axis_name=None) -> ScenarioSummary:
     """Integrate one scenario keeping only running summaries (no per-step series).
 
     The same RK4 step as :func:`~twqd_jax.simulate` (so the results agree with
@@ -143,17 +142,18 @@ def summary_run(params, maneuver, table, dt, n_steps: int, *, axis_name=None,
         params: :class:`~twqd_jax.Params`.  maneuver: :class:`~twqd_jax.Maneuver` (scalars).
         table: friction table of ``params``.  dt: step [s] (array).  n_steps: static int.
         axis_name: name of the enclosing ``vmap`` axis, or None.
-        stage_loop: RK4 stages in an inner loop (:func:`~twqd_jax.rk4`; the same values
-            to rounding). On by default: both callers take ``jacfwd`` through this loop,
-            where one copy of the vector field compiles about 5× and runs about 2.5×
-            faster than four inlined ones (docs/model.md §7.7).
+
+    The RK4 stages run in an inner loop (:func:`~twqd_jax.rk4`, the same values to
+    rounding): both callers take ``jacfwd`` through this loop, where one copy of the
+    vector field compiles about 5× and runs about 2.5× faster than four inlined ones
+    (docs/model.md §7.7).
 
     Returns:
         :class:`ScenarioSummary`.
     """
     s0 = initial_state(params, maneuver.v0, anti_lock=maneuver.anti_lock)
     final, acc, _, _ = run_steps(
-        model_step(maneuver, params, table, stage_loop=stage_loop), s0, n_steps, dt,
+        model_step(maneuver, params, table, stage_loop=True), s0, n_steps, dt,
         moving=still_moving, reduce=_acc_update, acc0=_acc_init(s0), axis_name=axis_name,
         anchor=carry_anchor(maneuver, table),
     )  # fmt: skip
