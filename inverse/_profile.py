@@ -26,7 +26,11 @@ Each grid point is fitted from the previous one, moved along the valley's tangen
 best fit (:func:`valley_direction`: the change of every other unknown that keeps the
 linearised misfit minimal as v0 changes, the predictor of a continuation method; the
 mark-length constraint is so stiff that a start off the valley does not reach it in a
-few iterations). Steps grow while the profile is flat, and a side ends at the first point
+few iterations), and from a second start moved along the sliding valley (both torques
+and the friction scale by the square of the v0 ratio: the same mark length where the
+wheels slide and friction limits the deceleration), which reaches minima beyond a
+barrier of the first (validation case 6: reported at −7.0% with the tangent start alone,
+at 0.0% with both). Steps grow while the profile is flat, and a side ends at the first point
 above ΔL = :data:`DELTA_STOP` over the best fit; a point below the best fit needs no
 refit, since the interval is taken about the grid's lowest point.
 """
@@ -37,7 +41,7 @@ import math
 
 import numpy as np
 
-from ._problem import NOISE, Problem, theta_from_z, z_from_theta
+from ._problem import FRICTION_SCALE, NOISE, Problem, theta_from_z, z_from_theta
 from ._solver import solve
 
 CHI2_95 = 3.841458820694124  # χ²₁ quantile of the 95% interval: 2ΔL below it
@@ -46,6 +50,22 @@ STEP_MIN = 0.01  # first step of the grid: this fraction of v0 at least
 STEP_MAX = 0.04  # steps grow to at most this fraction of v0
 MAX_POINTS = 10  # grid points per side at most
 PROFILE_ITER = 30  # LM iterations per grid point
+
+
+def along_valley(theta, names, f, *, sliding=False) -> np.ndarray:
+    """``theta`` (SI, in the order of ``names``) with v0 scaled by ``f`` and both torques
+    by f² (the same mark length at a brake-limited deceleration,
+    :func:`twqd_jax.brake_torque_for`); ``sliding``: the friction scale by f² too (the
+    same mark length where the wheels slide and friction limits the deceleration). The
+    starts of stage B and of the profile's grid points (docs/model.md §8.12, §8.16)."""
+    out = np.array(theta, float)
+    scaled = ("brake_torque_front", "brake_torque_rear") + ((FRICTION_SCALE,) if sliding else ())
+    for j, n in enumerate(names):
+        if n == "v0":
+            out[j] *= f
+        elif n in scaled:
+            out[j] *= f * f
+    return out
 
 
 def _pinned_setup(setup, v0):
@@ -123,15 +143,20 @@ def profile_v0(obs, params, setup, prob, theta, *, sd, data_args, w_noise, J=Non
         """``th`` moved to v0 = ``v`` along the valley."""
         out = np.array(th, float)
         if tangent is None or not np.all(np.isfinite(tangent)):
-            ratio = v / out[j_v0]
-            for j, n in enumerate(names):
-                if n in ("brake_torque_front", "brake_torque_rear"):
-                    out[j] *= ratio * ratio
+            out = along_valley(out, names, v / out[j_v0])
             out[j_v0] = v
             return out
         z = z_from_theta(out, lo_f, hi_f)
         dz = z_from_theta(np.array([v]), lo_f[j_v0:j_v0 + 1], hi_f[j_v0:j_v0 + 1])[0] - z[j_v0]
         return theta_from_z(z + dz * tangent, lo_f, hi_f)
+
+    def slid(th, v):
+        """``th`` moved to v0 = ``v`` along the sliding valley: torques and friction scale
+        by the square of the v0 ratio (the same mark length where friction limits the
+        deceleration)."""
+        out = along_valley(th, names, v / th[j_v0], sliding=True)
+        out[j_v0] = v
+        return np.clip(out, lo_f + 1e-3 * (hi_f - lo_f), hi_f - 1e-3 * (hi_f - lo_f))
 
     def fit_at(v, starts_full):
         nonlocal sub
@@ -158,7 +183,7 @@ def profile_v0(obs, params, setup, prob, theta, *, sd, data_args, w_noise, J=Non
             v = prev_v + side * h
             if not (lo_v < v < hi_v):
                 break
-            loss, full, conv, v_end = fit_at(v, [moved(prev_th, v)])
+            loss, full, conv, v_end = fit_at(v, [moved(prev_th, v), slid(prev_th, v)])
             if l_map is None:
                 # the best fit's misfit on the same footing (one more pinned fit at v_map)
                 l_map = fit_at(v_map, [np.array(theta, float)])[0]
@@ -274,4 +299,5 @@ def unconverged_ends(v, loss, converged) -> dict:
     return out
 
 
-__all__ = ["CHI2_95", "profile_interval", "profile_median", "profile_v0", "unconverged_ends"]
+__all__ = ["CHI2_95", "along_valley", "profile_interval", "profile_median", "profile_v0",
+           "unconverged_ends"]

@@ -25,7 +25,7 @@ from ._loss import DEFAULT_FLOOR, DEFAULT_REL, whiten
 from ._observations import DEFAULT_DT
 from ._priors import IMPACT_SPEED
 from ._histories import check_profiles, fit_histories, merge
-from ._profile import profile_interval, profile_v0, unconverged_ends
+from ._profile import along_valley, profile_interval, profile_v0, unconverged_ends
 from ._problem import DEFAULT_UNKNOWNS, FRICTION_SCALE, NOISE, Problem, _assemble, dtheta_dz, \
     sigmoid_np, theta_from_z, z_from_theta
 from ._result import Reconstruction
@@ -101,20 +101,20 @@ def _v0_sd(prob, out, best, w_noise) -> float:
 
 
 def _stage_b_starts(prob, theta):
-    """Starts of stage B (S, p): stage A's best point with v0 scaled by each factor of
-    :data:`STAGE_B_V0` and both torques by its square (the same mark length at the
-    brake-limited deceleration, :func:`twqd_jax.brake_torque_for`), inside the bounds.
+    """Starts of stage B (S, p): stage A's best point with v0 scaled by each factor f of
+    :data:`STAGE_B_V0` and both torques by f² (the same mark length at the brake-limited
+    deceleration, :func:`twqd_jax.brake_torque_for`); with the friction scale fitted,
+    each f ≠ 1 once more with the friction scale also scaled by f² (the same mark length
+    where the wheels slide and friction limits the deceleration), inside the bounds.
     With the nuisances free, the misfit along the mark-length valley has several minima;
     stage A's point, fitted with the nuisances at their means, need not be in the best
     one (measured on validation cases: the truth's loss below that of the minimum
-    reached from stage A alone, 10% away in v0)."""
-    out = np.repeat(theta[None, :], len(STAGE_B_V0), axis=0)
-    for i, f in enumerate(STAGE_B_V0):
-        for j, n in enumerate(prob.names):
-            if n == "v0":
-                out[i, j] *= f
-            elif n in ("brake_torque_front", "brake_torque_rear"):
-                out[i, j] *= f * f
+    reached from stage A alone, 10% away in v0; with the friction-scaled starts two of
+    seven missed cases were recovered, docs/model.md §8.12)."""
+    sliding = (False, True) if FRICTION_SCALE in prob.names else (False,)
+    rows = [along_valley(theta, prob.names, f, sliding=sl)
+            for sl in sliding for f in STAGE_B_V0 if not (sl and f == 1.0)]  # fmt: skip
+    out = np.stack(rows)
     lo, hi = prob.bounds[:, 0], prob.bounds[:, 1]
     pad = 1e-3 * (hi - lo)
     return np.clip(out, lo + pad, hi - pad)
@@ -323,8 +323,8 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
                             next(pr.mean for pr in prob.priors if pr.name == n) for n in names])  # fmt: skip
         starts_b = _stage_b_starts(prob, theta_b)
         say(f"adding the nuisances {', '.join(nuis)} from the best start, v0 scaled by "
-            f"{', '.join(f'{f:g}' for f in STAGE_B_V0)} (noise level s2 = {s2_used:.3g}, "
-            f"AR(1) rho = {rho_used:.2f})")  # fmt: skip
+            f"{', '.join(f'{f:g}' for f in STAGE_B_V0)} ({len(starts_b)} starts; noise level "
+            f"s2 = {s2_used:.3g}, AR(1) rho = {rho_used:.2f})")  # fmt: skip
         out = solve(prob, starts_b, max_iter=max_iter, data=prob.with_noise(s2_used, rho_used))
     for _ in range(NOISE_REFITS):
         s2, rho, _, _ = _noise(prob, out, best_start(out), p)

@@ -19,7 +19,9 @@ from inverse._diagnostics import ar1_estimate, runs_z, significant_rho
 from inverse._loss import simulate_marks, whiten
 from inverse._priors import resolve_priors
 from inverse._problem import residuals_theta
-from inverse._profile import CHI2_95, profile_interval, profile_median, unconverged_ends
+from inverse._reconstruct import STAGE_B_V0, _stage_b_starts
+from inverse._profile import CHI2_95, along_valley, profile_interval, profile_median, \
+    unconverged_ends
 from twqd_jax.cli import main
 
 IMPACT_MARKS = inverse.EXAMPLE_IMPACT_MARKS
@@ -180,6 +182,44 @@ def test_profile_median_of_a_symmetric_and_of_a_one_sided_valley():
     dl = np.where(v < 20.0, 0.5 * ((v - 20.0) / 0.5) ** 2, 0.5 * ((v - 20.0) / 2.0) ** 2)
     med = profile_median(v, dl)
     assert 20.5 < med < 21.5
+
+
+
+def test_starts_along_the_valleys_keep_the_stopping_distance(params):
+    """The starts of stage B and of the profile's grid points move a fit along the
+    valley of equal mark length (docs/model.md §8.12, §8.16). Physics: at a
+    brake-limited deceleration T/(m r) the stopping distance v0²/(2a) stays when v0 goes
+    ×f and both torques ×f²; with the wheels locked the deceleration is μg and the
+    distance stays when the friction scale goes ×f² too, while the torques alone change
+    it by f² (measured: ±1.2–1.9% for f = 0.86, 1.14 along the valleys, the pedal ramp's
+    travel and rolling resistance not scaling; −26% and +30% with the torques alone at
+    lock). Stage B starts from both valleys (validation cases 21 and 34 were missed from
+    the brake-limited one alone)."""
+    names = ("v0", "brake_torque_front", "brake_torque_rear", "mu_scale")
+
+    def stop(theta):
+        v0, t_f, t_r, mu = (float(x) for x in theta)
+        p = params.replace(road=params.road.replace(mu_scale=mu))
+        traj = tj.simulate(p, tj.Maneuver(v0, 0.0, t_f, t_r, 0.2), duration=6.0)
+        # stopped in the horizon (the state freezes below v_stop, 0.1 m/s)
+        assert float(np.hypot(traj.u[-1], traj.v[-1])) < float(p.vehicle.v_stop)
+        return float(np.max(np.asarray(traj.path_length)))
+
+    partial, locked = np.array([20.0, 700.0, 400.0, 1.0]), np.array([20.0, 3000.0, 3000.0, 1.0])
+    for f in (0.86, 1.14):
+        assert stop(along_valley(partial, names, f)) == pytest.approx(stop(partial), rel=0.025)
+        assert stop(along_valley(locked, names, f, sliding=True)) == pytest.approx(
+            stop(locked), rel=0.025)  # fmt: skip
+        assert abs(stop(along_valley(locked, names, f)) / stop(locked) - 1) > 0.2
+    # stage B: the brake-limited valley at every factor, the sliding one at every f != 1
+    prob = type("P", (), dict(names=names, bounds=np.array([[1, 70], [0, 3000], [0, 3000],
+                                                            [0.3, 2.0]], float)))()  # fmt: skip
+    starts = _stage_b_starts(prob, partial)
+    assert len(starts) == 2 * len(STAGE_B_V0) - 1
+    f = starts[:, 0] / partial[0]
+    np.testing.assert_allclose(starts[:, 1] / partial[1], f**2)
+    assert sorted(np.round(f[starts[:, 3] != 1.0], 2)) == sorted(x for x in STAGE_B_V0 if x != 1)
+    np.testing.assert_allclose(starts[starts[:, 3] != 1.0, 3], f[starts[:, 3] != 1.0] ** 2)
 
 
 # ---------------------------------------------------------------------------------------
