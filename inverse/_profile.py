@@ -31,8 +31,11 @@ and the friction scale by the square of the v0 ratio: the same mark length where
 wheels slide and friction limits the deceleration), which reaches minima beyond a
 barrier of the first (validation case 6: reported at −7.0% with the tangent start alone,
 at 0.0% with both). Steps grow while the profile is flat, and a side ends at the first point
-above ΔL = :data:`DELTA_STOP` over the best fit; a point below the best fit needs no
-refit, since the interval is taken about the grid's lowest point.
+above ΔL = :data:`DELTA_STOP` over the best fit, unless that point's refit did not
+converge: a refit stopped short over-states the profile, so the step is halved and the
+point refitted (at most :data:`HALVINGS` times per side; validation case 4's side ended
+on such a refit 8.5% below the truth). A point below the best fit needs no refit, since
+the interval is taken about the grid's lowest point.
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ STEP_MIN = 0.01  # first step of the grid: this fraction of v0 at least
 STEP_MAX = 0.04  # steps grow to at most this fraction of v0
 MAX_POINTS = 10  # grid points per side at most
 PROFILE_ITER = 30  # LM iterations per grid point
+HALVINGS = 2  # a side's step is halved at most this often after a refit that failed high
 
 
 def along_valley(theta, names, f, *, sliding=False) -> np.ndarray:
@@ -179,7 +183,8 @@ def profile_v0(obs, params, setup, prob, theta, *, sd, data_args, w_noise, J=Non
     l_map = None
     for side in (-1.0, 1.0):
         prev_v, prev_th, h = v_map, np.array(theta, float), h0
-        for _ in range(MAX_POINTS):
+        halvings, points = 0, 0
+        while points < MAX_POINTS:
             v = prev_v + side * h
             if not (lo_v < v < hi_v):
                 break
@@ -188,10 +193,20 @@ def profile_v0(obs, params, setup, prob, theta, *, sd, data_args, w_noise, J=Non
                 # the best fit's misfit on the same footing (one more pinned fit at v_map)
                 l_map = fit_at(v_map, [np.array(theta, float)])[0]
                 pts["loss"][0] = l_map
+            d = loss - l_map
+            if d > DELTA_STOP and not conv and halvings < HALVINGS:
+                # a refit that stopped short would end the side on an over-stated misfit:
+                # the step was too long for its starts to reach the valley; halve it
+                halvings += 1
+                h *= 0.5
+                if say:
+                    say(f"  profile v0 = {v:.3f} m/s: dL = {d:+.3f} (not converged): "
+                        f"retrying half as far")  # fmt: skip
+                continue
+            points += 1
             for key, val in zip(("v0", "theta", "converged", "loss", "speed_end"),
                                 (v, full, conv, loss, v_end)):  # fmt: skip
                 pts[key].append(val)
-            d = loss - l_map
             if say:
                 say(f"  profile v0 = {v:.3f} m/s: dL = {d:+.3f}{'' if conv else ' (not converged)'}")
             if d > DELTA_STOP:

@@ -172,6 +172,54 @@ def test_an_interval_end_resting_on_an_unconverged_refit_is_named():
     assert unconverged_ends(v, quad, v < 21.9) == {"upper": pytest.approx(21.96)}
 
 
+
+def test_a_profile_side_does_not_end_on_a_refit_that_stopped_short(monkeypatch):
+    """A grid point whose refit fails high (its starts too far from the valley for the
+    iterations it has) must not close the interval: the step is halved and the point
+    refitted (validation case 4, true v0 28.07 m/s: its upper side ended on a refit at
+    ΔL = 75 that had not converged, the interval [25.20, 25.99]; with the halvings
+    29.09 [28.04, 30.19]). A stand-in problem: the profile misfit ½((v0 − 20)/0.5)²,
+    the other unknown's optimum 2·v0, and a refit converges only from a start within 1.2
+    of it (a step of v0 up to 0.6 m/s); the exact interval is 20 ± 1.96·0.5."""
+    import inverse._profile as prof
+
+    class Pinned:
+        names, bounds = ("x",), np.array([[-1e3, 1e3]])
+
+        def __init__(self, obs, params, duration=None, **setup):
+            self.v = setup["known"]["v0"]
+
+        def with_noise(self, *a):
+            return None
+
+        def row_groups(self):
+            return {"readings": slice(0, 1)}
+
+    def solve(prob_p, th0, **kw):
+        x0 = np.asarray(th0)[:, 0]
+        ok = np.abs(x0 - 2.0 * prob_p.v) <= 1.2
+        r = np.where(ok, abs(prob_p.v - 20.0) / 0.5, 20.0)
+        return dict(r=r[:, None], theta=np.where(ok, 2.0 * prob_p.v, x0)[:, None],
+                    converged=ok, aux=dict(speed_end=np.zeros(len(x0))))  # fmt: skip
+
+    monkeypatch.setattr(prof, "Problem", Pinned)
+    monkeypatch.setattr(prof, "solve", solve)
+    monkeypatch.setattr(prof, "NOISE", "readings")
+    full = type("Full", (), dict(names=("v0", "x"), duration=9.0,
+                                 bounds=np.array([[1.0, 70.0], [-1e3, 1e3]])))
+    args = (None, None, dict(unknowns=("v0", "x")), full, np.array([20.0, 40.0]))
+    kw = dict(sd=0.4, data_args=(1.0, 0.0), w_noise=1.0)
+
+    def interval():
+        res = prof.profile_v0(*args, **kw)
+        return profile_interval(res["v0"], res["loss"], 1.0, 70.0)[:2]
+
+    assert interval() == pytest.approx((20.0 - 1.96 * 0.5, 20.0 + 1.96 * 0.5), abs=1e-3)
+    monkeypatch.setattr(prof, "HALVINGS", 0)
+    lo, hi = interval()  # without the halvings both sides end on the failed refits
+    assert hi - lo < 0.5 * 2 * 1.96 * 0.5
+
+
 def test_profile_median_of_a_symmetric_and_of_a_one_sided_valley():
     """The median of exp(−ΔL): at the centre of a symmetric quadratic profile (to the
     fine grid's resolution); in a valley flat on one side of its lowest point it moves
