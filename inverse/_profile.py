@@ -191,7 +191,8 @@ def profile_v0(obs, params, setup, prob, theta, *, sd, data_args, w_noise, J=Non
             loss, full, conv, v_end = fit_at(v, [moved(prev_th, v), slid(prev_th, v)])
             if l_map is None:
                 # the best fit's misfit on the same footing (one more pinned fit at v_map)
-                l_map = fit_at(v_map, [np.array(theta, float)])[0]
+                # (two lanes like every refit of the profile: one compiled program)
+                l_map = fit_at(v_map, [np.array(theta, float)] * 2)[0]
                 pts["loss"][0] = l_map
             d = loss - l_map
             if d > DELTA_STOP and not conv and halvings < HALVINGS:
@@ -221,7 +222,8 @@ def profile_v0(obs, params, setup, prob, theta, *, sd, data_args, w_noise, J=Non
     # the estimate: the median of the profile posterior, the others fitted there
     v_med = profile_median(res["v0"], res["loss"])
     k = int(np.argmin(np.abs(res["v0"] - v_med)))
-    loss, full, conv, v_end = fit_at(v_med, [moved(res["theta"][k], v_med)])
+    loss, full, conv, v_end = fit_at(v_med, [moved(res["theta"][k], v_med),
+                                             slid(res["theta"][k], v_med)])
     if say:
         say(f"  median of the profile: v0 = {v_med:.3f} m/s (dL = {loss - l_map:+.3f})")
     res["median"] = dict(v0=v_med, theta=full, loss=loss, converged=conv)
