@@ -349,7 +349,7 @@ def test_impact_case_recovered_with_its_budget(impact_fit, impact_obs):
     # v0's budget, so each share is at least (1 − w) times v0's; 1e-12 is rounding
     sd = rec.std[rec.unknowns.index("impact_speed")]
     sd_local = rec.info["profile_v0"]["impact_speed_local_std"]
-    assert sd > sd_local  # this case: 1.56 against 0.76 m/s, so the check below bites
+    assert sd > sd_local  # this case: 1.62 against 0.76 m/s, so the check below bites
     w = (sd_local / sd) ** 2
     for k, share in rec.budget["v0"].items():
         assert rec.budget["impact_speed"].get(k, 0.0) >= (1 - w) * share - 1e-12, k
