@@ -33,3 +33,19 @@ def pytest_unconfigure(config):
     if _OWN_CACHE is not None:
         shutil.rmtree(_OWN_CACHE, ignore_errors=True)
         os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
+
+
+# The longest files first (measured on a fresh clone at ac752a8, 2 cores: the forensic
+# guard 442 s, the impact fixtures of test_forensic about 300 s, test_histories about
+# 200 s, the notebooks about 150 s): the parallel run hands out whole files in collection
+# order (--dist loadfile), and a long file handed out last runs on alone at the end.
+LONGEST_FIRST = ("test_forensic_guard.py", "test_forensic.py", "test_histories.py",
+                 "test_notebooks.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    def rank(item):
+        name = os.path.basename(str(item.fspath))
+        return LONGEST_FIRST.index(name) if name in LONGEST_FIRST else len(LONGEST_FIRST)
+
+    items.sort(key=rank)  # stable: the order within a file is kept
