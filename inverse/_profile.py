@@ -145,22 +145,19 @@ def profile_v0(obs, params, setup, prob, theta, *, sd, data_args, w_noise, J=Non
 
     def moved(th, v):
         """``th`` moved to v0 = ``v`` along the valley."""
-        out = np.array(th, float)
         if tangent is None or not np.all(np.isfinite(tangent)):
-            out = along_valley(out, names, v / out[j_v0])
-            out[j_v0] = v
-            return out
-        z = z_from_theta(out, lo_f, hi_f)
+            return slid(th, v, sliding=False)
+        z = z_from_theta(np.array(th, float), lo_f, hi_f)
         dz = z_from_theta(np.array([v]), lo_f[j_v0:j_v0 + 1], hi_f[j_v0:j_v0 + 1])[0] - z[j_v0]
         return theta_from_z(z + dz * tangent, lo_f, hi_f)
 
-    def slid(th, v):
-        """``th`` moved to v0 = ``v`` along the sliding valley: torques and friction scale
-        by the square of the v0 ratio (the same mark length where friction limits the
-        deceleration)."""
-        out = along_valley(th, names, v / th[j_v0], sliding=True)
+    def slid(th, v, sliding=True):
+        """``th`` moved to v0 = ``v`` along the sliding valley (:func:`along_valley`:
+        torques and friction scale by the square of the v0 ratio; ``sliding=False``:
+        the torques only). ``fit_at`` clips the starts into the bounds."""
+        out = along_valley(th, names, v / th[j_v0], sliding=sliding)
         out[j_v0] = v
-        return np.clip(out, lo_f + 1e-3 * (hi_f - lo_f), hi_f - 1e-3 * (hi_f - lo_f))
+        return out
 
     def fit_at(v, starts_full):
         nonlocal sub
