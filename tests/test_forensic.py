@@ -172,7 +172,6 @@ def test_an_interval_end_resting_on_an_unconverged_refit_is_named():
     assert unconverged_ends(v, quad, v < 21.9) == {"upper": pytest.approx(21.96)}
 
 
-
 def test_a_profile_side_does_not_end_on_a_refit_that_stopped_short(monkeypatch):
     """A grid point whose refit fails high (its starts too far from the valley for the
     iterations it has) must not close the interval: the step is halved and the point
@@ -232,7 +231,6 @@ def test_profile_median_of_a_symmetric_and_of_a_one_sided_valley():
     assert 20.5 < med < 21.5
 
 
-
 def test_starts_along_the_valleys_keep_the_stopping_distance(params):
     """The starts of stage B and of the profile's grid points move a fit along the
     valley of equal mark length (docs/model.md §8.12, §8.16). Physics: at a
@@ -254,11 +252,12 @@ def test_starts_along_the_valleys_keep_the_stopping_distance(params):
         return float(np.max(np.asarray(traj.path_length)))
 
     partial, locked = np.array([20.0, 700.0, 400.0, 1.0]), np.array([20.0, 3000.0, 3000.0, 1.0])
+    d_partial, d_locked = stop(partial), stop(locked)
     for f in (0.86, 1.14):
-        assert stop(along_valley(partial, names, f)) == pytest.approx(stop(partial), rel=0.025)
+        assert stop(along_valley(partial, names, f)) == pytest.approx(d_partial, rel=0.025)
         assert stop(along_valley(locked, names, f, sliding=True)) == pytest.approx(
-            stop(locked), rel=0.025)  # fmt: skip
-        assert abs(stop(along_valley(locked, names, f)) / stop(locked) - 1) > 0.2
+            d_locked, rel=0.025)  # fmt: skip
+        assert abs(stop(along_valley(locked, names, f)) / d_locked - 1) > 0.2
     # stage B: the brake-limited valley at every factor, the sliding one at every f != 1
     prob = type("P", (), dict(names=names, bounds=np.array([[1, 70], [0, 3000], [0, 3000],
                                                             [0.3, 2.0]], float)))()  # fmt: skip
