@@ -28,9 +28,15 @@ The sequence (each step printed through ``progress``):
    otherwise the constant fit itself. Each brake knot whose wheels that fit keeps
    locked starts at the locking torque (:func:`lock_level_start`): above it the misfit
    is flat in the knot and a gradient method cannot see that a lower torque fits better.
+   With the pedal ramp known (no prior on it) and a brake input among the histories,
+   the constant fit is first redone with the ramp free (:func:`ramp_start`); where that
+   lowers the misfit by more than χ²₁(0.95)/2, the fit starts there instead (its v0 and
+   nuisances; each brake history that fit's ramped torque sampled at the knots,
+   :func:`ramped_knots`), without the staged stage 1 and the locking-torque start.
 2. Stage 1 (nuisances held at their prior means) at a strong smoothness λ = 10⁶
    (near-straight histories), then the noise level s² and AR(1) ρ re-estimated from its
-   residuals: the constant fit's are inflated wherever a constant input misfits.
+   residuals: the constant fit's are inflated wherever a constant input misfits. (After
+   the ramped start: s² and ρ from the start's residuals.)
 3. λ unless given (``smoothness=``): generalised cross-validation on the problem
    linearised at that point, GCV(λ) = m‖r_λ‖² / (m − tr A_λ)², r_λ the linearised data
    residuals after the regularised Gauss–Newton step and A_λ its influence matrix, over
@@ -63,7 +69,8 @@ import twqd_jax as tj
 
 from ._diagnostics import ar1_estimate, significant_rho
 from ._loss import simulate_marks, weighted_residuals, whiten
-from ._problem import DEFAULT_BOUNDS, _assemble, sigmoid_np, z_from_theta
+from ._problem import DEFAULT_BOUNDS, Problem, _assemble, sigmoid_np, z_from_theta
+from ._profile import CHI2_95
 
 # the Maneuver fields that accept a tj.Profile (docs/model.md §4.10; not public in twqd_jax)
 PROFILE_NAMES = ("steering_wheel_angle", "brake_torque_front", "brake_torque_rear")
@@ -77,6 +84,8 @@ LAMBDA_START = 1e6  # smoothness weight of the first (staged) fit: near-straight
 NOISE_RTOL, RHO_ATOL = 0.2, 0.05  # refit while the noise estimate moves more than this
 STAGED = True  # first fit with the nuisances held at their prior means (see fit_histories)
 LOCK_START = True  # brake knots start at the locking torque (lock_level_start)
+RAMP_START = True  # with the pedal ramp known: a constant fit with it free first (ramp_start)
+RAMP_STARTS = (0.2, 0.5, 0.9)  # s: the ramp times that constant fit starts from
 
 
 def check_profiles(profiles, smoothness=None) -> dict:
@@ -357,8 +366,68 @@ def respan(hp, x, times, t_end):
     return z_from_theta(th, hp.lo, hp.hi, clip=1e-6), new_times
 
 
+def _smoothstep(s):
+    s = np.clip(s, 0.0, 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+def ramp_start(obs, params, setup, prob, rec0, data):
+    """The constant-input fit redone with the pedal ramp free: a start for the histories.
+
+    With ``ramp_time`` known (e.g. 0: the knots alone shape the onset) the constant fit
+    can only brake at once; a pedal pressed over half a second then biases it (measured
+    on test (a) of tests/test_histories.py, a linear pedal over 0.6 s from 20 m/s: v0
+    +6.9% with the ramp held at 0, +0.1% with it free, the ramp fitted at 0.65 s and
+    the misfit lower by ΔL = 15.7). The same unknowns and priors as the constant fit, the
+    ramp (no prior on it) added, from :data:`RAMP_STARTS` (s), the readings weighted as
+    ``data``; one vmapped solve from the constant fit's values. The histories start from
+    it when its misfit is lower by more than χ²₁(0.95)/2 (the ramp is one more unknown).
+
+    Returns:
+        (values, ramp [s], loss, loss of the constant fit at the same weights), or None
+        where the ramp is an unknown or given a prior already.
+    """
+    from ._solver import best_start, solve
+
+    if "ramp_time" in prob.names or any(pr.name == "ramp_time" for pr in prob.priors):
+        return None
+    known = {k: v for k, v in (setup.get("known") or {}).items() if k != "ramp_time"}
+    priors = dict(setup.get("priors") or {}, ramp_time=None)
+    setup_r = dict(setup, unknowns=tuple(setup["unknowns"]) + ("ramp_time",), known=known,
+                   priors=priors)  # fmt: skip
+    prob_r = Problem(obs, params, duration=prob.duration, **setup_r)
+    s2, rho = float(1.0 / np.asarray(data["w_data"]) ** 2), float(data["rho"])
+    j = prob_r.names.index("ramp_time")
+    th = np.array([float(rec0.values[n]) if n in rec0.values else 0.0 for n in prob_r.names])
+    starts = np.repeat(th[None, :], len(RAMP_STARTS), axis=0)
+    starts[:, j] = RAMP_STARTS
+    lo, hi = prob_r.bounds[:, 0], prob_r.bounds[:, 1]
+    pad = 1e-3 * (hi - lo)
+    out = solve(prob_r, np.clip(starts, lo + pad, hi - pad), data=prob_r.with_noise(s2, rho))
+    b = best_start(out)
+    z0 = z_from_theta(np.array([rec0.values[n] for n in prob.names], float), prob.bounds[:, 0],
+                      prob.bounds[:, 1])[None, :]  # fmt: skip
+    loss0 = float(solve(prob, None, max_iter=0, guide_iter=0, data=data, z0=z0)["loss"][0])
+    values = dict(zip(prob_r.names, (float(v) for v in out["theta"][b])))
+    return values, values.pop("ramp_time"), float(out["loss"][b]), loss0
+
+
+def ramped_knots(value, times, ramp, ramp_base):
+    """Knot values at ``times`` [s] whose history, times the manoeuvre's own onset ramp
+    of ``ramp_base`` [s], follows ``value`` times the onset ramp of ``ramp`` [s] (both the
+    engine's smoothstep, :func:`twqd_jax._inputs.input_ramp`)."""
+    t = np.asarray(times, float)
+    want = _smoothstep(t / max(ramp, 1e-9))
+    have = _smoothstep(t / max(ramp_base, 1e-9))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # (at the onset both are 0: the limit of their ratio, 0 under a step)
+        ratio = np.where(have > 0, want / np.where(have > 0, have, 1.0),
+                         (max(ramp_base, 0.0) / max(ramp, 1e-9)) ** 2)  # fmt: skip
+    return float(value) * np.minimum(ratio, 1.0 if ramp >= ramp_base else np.inf)
+
+
 def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
-                  max_iter=MAX_ITER, progress=None) -> dict:  # fmt: skip
+                  max_iter=MAX_ITER, progress=None, setup=None) -> dict:  # fmt: skip
     """Histories of the named inputs on knots, with v0 and the other unknowns.
 
     Args:
@@ -381,7 +450,6 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         timings, the stop time the knots span).
     """
     say = progress or (lambda msg: None)
-    del obs, params  # (the problem holds them)
     t0 = time.perf_counter()
     profiles = check_profiles(profiles, smoothness)
     hist = tuple(profiles)
@@ -399,6 +467,24 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
     if staged:
         start_vals.update(rec0.starts[int(rec0.info["best_start"])]["final"])
         start_vals.update({pr.name: float(pr.mean) for pr in prob.priors})
+    # a pedal pressed slowly with the ramp known: start from the constant fit with it free
+    ramp_info, ramped = None, False
+    if (RAMP_START and setup is not None and not bool(prob.base.anti_lock)
+            and any(n in _AXLE_WHEELS for n in hist)):  # fmt: skip
+        got = ramp_start(obs, params, setup, prob, rec0, data)
+        if got is not None:
+            vals_r, ramp_r, loss_r, loss_c = got
+            ramped = loss_r < loss_c - 0.5 * CHI2_95
+            ramp_info = dict(ramp_time=ramp_r, v0=vals_r["v0"], loss=loss_r, loss_constant=loss_c,
+                             used=bool(ramped))  # fmt: skip
+            say(f"history fit: the constant fit with the pedal ramp free: ramp {ramp_r:.2f} s, "
+                f"v0 {vals_r['v0']:.2f} m/s, misfit {loss_r:.2f} against {loss_c:.2f}"
+                + ("; the histories start from it" if ramped else "; not used"))  # fmt: skip
+            if ramped:
+                # its nuisances too (at their prior means they do not fit its v0), and no
+                # staged first fit (its strong smoothness would flatten the onset)
+                start_vals = dict(vals_r)
+                staged = False
     bounds_k, scales, start_k = {}, {}, {}
     for n in hist:
         if n in prob.names:
@@ -410,9 +496,16 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         bounds_k[n] = (float(lo), float(hi))
         scales[n] = float(hi - lo)
         start_k[n] = np.full(profiles[n], float(v))
+        if ramped and n in _AXLE_WHEELS:
+            pad = 1e-3 * (hi - lo)
+            start_k[n] = np.clip(ramped_knots(v, times[n], ramp_r, float(prob.base.ramp_time)),
+                                 lo + pad, hi - pad)  # fmt: skip
     hp = HistoryProblem(prob, data, profiles, times, bounds_k, scales)
     th_other = np.array([start_vals[n] for n in hp.other], float)
-    if LOCK_START and not bool(prob.base.anti_lock):  # (with ABS: a demand the modulator caps)
+    # the locking-torque start, not after the ramped start: measured on test (a), the knots
+    # lowered to the locking torque unlocked the wheels (the start's s² 164 against 56)
+    lock_start = LOCK_START and not bool(prob.base.anti_lock) and not ramped
+    if lock_start:  # (with ABS: a demand the modulator caps)
         start_k = lock_level_start(hp, th_other, hist, times, start_k, t_end, dt)
     th0 = np.concatenate([th_other] + [start_k[n] for n in hist])
     x0 = z_from_theta(th0, hp.lo, hp.hi, clip=1e-4)
@@ -487,6 +580,10 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         noise.append(renoise(x))
         say(f"history fit: noise level s2 = {noise[-1][0]:.3g}, AR(1) rho = {noise[-1][1]:.2f} "
             f"from its residuals")
+    elif ramped:  # the ramped start: the noise level of its own residuals
+        noise.append(renoise(x))
+        say(f"history fit: noise level s2 = {noise[-1][0]:.3g}, AR(1) rho = {noise[-1][1]:.2f} "
+            f"from the residuals of the ramped start")
     if smoothness is None:
         lam, scores0, dofs0 = choose(x)
         say(f"history fit: smoothness λ = {lam:g} by GCV over {len(LAMBDA_GRID)} values")
@@ -560,7 +657,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         gcv_dof_start=None if dofs0 is None else dofs0.tolist(),
         gcv_optimum=None if scores1 is None else scores1.tolist(),
         knot_times_end_s=t_end, optimizer="optax.lbfgs (zoom line search)",
-        staged=staged, lock_level_start=bool(LOCK_START and not prob.base.anti_lock),
+        staged=staged, lock_level_start=bool(lock_start), ramp_start=ramp_info,
         noise_s2=hp.noise()[0], noise_rho=hp.noise()[1], noise_history=[list(v) for v in noise],
         iterations=opt_info["iterations"], converged=opt_info["converged"],
         loss=opt_info["loss"], fits=n_fits, data_loss=0.5 * float(rd @ rd),

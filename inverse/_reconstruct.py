@@ -548,7 +548,7 @@ def reconstruct(obs, params, *, unknowns=DEFAULT_UNKNOWNS, known=None, bounds=No
         info["anti_lock"] = True
     if profiles:
         fit = fit_histories(rec, obs, params, profiles, smoothness, prob=prob,
-                            data=prob.with_noise(s2, rho), progress=say)  # fmt: skip
+                            data=prob.with_noise(s2, rho), progress=say, setup=setup)  # fmt: skip
         rec = merge(rec, fit)
         rec.info["wall_time_s"] = time.perf_counter() - t_start
     return rec

@@ -124,6 +124,23 @@ def test_knots_placed_anew_keep_the_history():
         assert np.allclose(np.asarray(hp.c["times"][n]), times2[n])
 
 
+def test_ramped_knots_times_the_onset_ramp_give_the_slower_pedal():
+    # the history start of a fit whose ramp is known (ramp_start): knot values v_k such
+    # that the engine's input, ramp(t; r_base) × history(t), equals T × ramp(t; r) at the
+    # knots, both ramps the engine's own smoothstep (twqd_jax._inputs.input_ramp)
+    from twqd_jax._inputs import input_ramp
+
+    t = np.linspace(0.0, 2.8, 8)
+    for r, r_base in ((0.65, 0.0), (0.65, 0.15), (0.15, 0.15)):
+        v = H.ramped_knots(1400.0, t, r, r_base)
+        applied = np.asarray(input_ramp(t, r_base)) * v
+        assert np.allclose(applied, 1400.0 * np.asarray(input_ramp(t, r)), rtol=1e-12, atol=1e-9)
+        assert np.all(v <= 1400.0 * (1 + 1e-12)) and v[-1] == pytest.approx(1400.0)
+    # at the onset, where both ramps are 0, the knot takes the limit of their ratio
+    assert H.ramped_knots(1400.0, [0.0], 0.6, 0.15)[0] == pytest.approx(1400.0 * (0.15 / 0.6) ** 2)
+    assert H.ramped_knots(1400.0, [0.0], 0.6, 0.0)[0] == 0.0
+
+
 def test_synthesize_takes_histories():
     # a constant history lays the marks of the constant input; the source names the knots
     p = tj.default_params()
@@ -168,6 +185,12 @@ def test_constant_torques_history_v0_within_the_lm_interval(constant_case):
     info = rec.info["histories"]
     assert info["smoothness"] in info["lambda_grid"]
     assert info["optimizer"].startswith("optax.lbfgs")
+    # the ramp is known here (the engine's 0.15 s, the truth's own): freeing it finds about
+    # that ramp and no misfit lower by χ²₁(0.95)/2, so the fit keeps the constant start
+    ramp = info["ramp_start"]
+    assert ramp is not None and not ramp["used"], ramp
+    assert ramp["loss"] > ramp["loss_constant"] - 0.5 * inverse.CHI2_95
+    assert abs(ramp["ramp_time"] - 0.15) < 0.1, ramp
 
 
 def test_profiles_shapes_identifiability_and_json(constant_case, tmp_path):
@@ -289,11 +312,12 @@ def test_history_fit_outside_the_constant_fits_interval_is_flagged():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured 2026-12-20: v0 +3.75% (LM tolerances of 12-17) and +7.08% "
-                   "(ftol 1e-6), +51% with 500 L-BFGS iterations instead of 150: the fit "
-                   "stops at its cap, the end point moves with rounding, and with the brake "
-                   "history free the marks do not fix v0 (docs/model.md §8.17)", strict=False)
 def test_pedal_applied_over_0_6_s_v0_within_2_percent():
+    # measured 2026-12-21 with the ramped start (the constant fit redone with the ramp
+    # free, docs/model.md §8.17): v0 20.07 (+0.35%), 95% [18.76, 21.44]; on the noise
+    # seeds 4 and 5 +0.44% and -3.8% (both covered). The earlier start gave +7.08% here
+    # (an expected failure), +6.1% and +68.5% on seeds 4 and 5; every fit stops at its
+    # 150-iteration cap, and with the brake history free the marks do not fix v0
     # measured before the step's rework for XLA: v0 20.32 m/s (+1.6%) against the
     # constant fit's 20.65 [20.56, 20.84], the front knots 209, 1181, 1600 N m at 0, 0.46,
     # 0.91 s (truth 0, 1064, 1400); after it (equal results to rounding): 20.09 (+0.5%)
