@@ -366,19 +366,14 @@ def respan(hp, x, times, t_end):
     return z_from_theta(th, hp.lo, hp.hi, clip=1e-6), new_times
 
 
-def _smoothstep(s):
-    s = np.clip(s, 0.0, 1.0)
-    return s * s * (3.0 - 2.0 * s)
-
-
 def ramp_start(obs, params, setup, prob, rec0, data):
     """The constant-input fit redone with the pedal ramp free: a start for the histories.
 
     With ``ramp_time`` known (e.g. 0: the knots alone shape the onset) the constant fit
     can only brake at once; a pedal pressed over half a second then biases it (measured
     on test (a) of tests/test_histories.py, a linear pedal over 0.6 s from 20 m/s: v0
-    +6.9% with the ramp held at 0, +0.1% with it free, the ramp fitted at 0.65 s and
-    the misfit lower by ΔL = 15.7). The same unknowns and priors as the constant fit, the
+    +6.9% with the ramp held at 0; here, with it free, −2.6%, the ramp fitted at 0.62 s
+    and the misfit 128.5 against 157.6). The same unknowns and priors as the constant fit, the
     ramp (no prior on it) added, from :data:`RAMP_STARTS` (s), the readings weighted as
     ``data``; one vmapped solve from the constant fit's values. The histories start from
     it when its misfit is lower by more than χ²₁(0.95)/2 (the ramp is one more unknown).
@@ -416,9 +411,11 @@ def ramped_knots(value, times, ramp, ramp_base):
     """Knot values at ``times`` [s] whose history, times the manoeuvre's own onset ramp
     of ``ramp_base`` [s], follows ``value`` times the onset ramp of ``ramp`` [s] (both the
     engine's smoothstep, :func:`twqd_jax._inputs.input_ramp`)."""
+    from twqd_jax._inputs import input_ramp
+
     t = np.asarray(times, float)
-    want = _smoothstep(t / max(ramp, 1e-9))
-    have = _smoothstep(t / max(ramp_base, 1e-9))
+    want = np.asarray(input_ramp(t, float(ramp)), float)
+    have = np.asarray(input_ramp(t, float(ramp_base)), float)
     with np.errstate(invalid="ignore", divide="ignore"):
         # (at the onset both are 0: the limit of their ratio, 0 under a step)
         ratio = np.where(have > 0, want / np.where(have > 0, have, 1.0),
@@ -441,6 +438,9 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
             at the fitted noise level (:meth:`Problem.with_noise`).
         max_iter: L-BFGS iterations per fit.
         progress: optional callable taking one string per stage.
+        setup: the keyword arguments of the constant fit's :class:`~inverse.Problem`
+            (``unknowns``, ``known``, ``priors``, …), for the ramped start
+            (:func:`ramp_start`); None: no ramped start.
 
     Returns:
         dict: ``profiles`` {name: :class:`twqd_jax.Profile`} (times [s], values in the
