@@ -410,12 +410,10 @@ def ramp_start(obs, params, setup, prob, rec0, data):
 def ramped_knots(value, times, ramp, ramp_base):
     """Knot values at ``times`` [s] whose history, times the manoeuvre's own onset ramp
     of ``ramp_base`` [s], follows ``value`` times the onset ramp of ``ramp`` [s] (both the
-    engine's smoothstep, :func:`twqd_jax._inputs.input_ramp`)."""
-    from twqd_jax._inputs import input_ramp
-
+    engine's smoothstep, :func:`twqd_jax.input_ramp`)."""
     t = np.asarray(times, float)
-    want = np.asarray(input_ramp(t, float(ramp)), float)
-    have = np.asarray(input_ramp(t, float(ramp_base)), float)
+    want = np.asarray(tj.input_ramp(t, float(ramp)), float)
+    have = np.asarray(tj.input_ramp(t, float(ramp_base)), float)
     with np.errstate(invalid="ignore", divide="ignore"):
         # (at the onset both are 0: the limit of their ratio, 0 under a step)
         ratio = np.where(have > 0, want / np.where(have > 0, have, 1.0),

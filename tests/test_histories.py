@@ -127,8 +127,8 @@ def test_knots_placed_anew_keep_the_history():
 def test_ramped_knots_times_the_onset_ramp_give_the_slower_pedal():
     # the history start of a fit whose ramp is known (ramp_start): knot values v_k such
     # that the engine's input, ramp(t; r_base) × history(t), equals T × ramp(t; r) at the
-    # knots, both ramps the engine's own smoothstep (twqd_jax._inputs.input_ramp)
-    from twqd_jax._inputs import input_ramp
+    # knots, both ramps the engine's own smoothstep (twqd_jax.input_ramp)
+    input_ramp = tj.input_ramp
 
     t = np.linspace(0.0, 2.8, 8)
     for r, r_base in ((0.65, 0.0), (0.65, 0.15), (0.15, 0.15)):

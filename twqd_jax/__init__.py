@@ -36,7 +36,7 @@ from ._friction import (
     table_friction,
 )
 from ._lm import LMResult, LMState, lm_init, lm_step
-from ._inputs import Profile
+from ._inputs import Profile, input_ramp
 from ._maneuver import (
     MANEUVER_FIELDS,
     MANEUVER_TABLE,
@@ -180,6 +180,7 @@ __all__ = [
     "gauss_newton_uncertainty",
     "grid",
     "initial_state",
+    "input_ramp",
     "kinetic_friction",
     "latin_hypercube",
     "lm_init",

@@ -61,8 +61,10 @@ def ramp_rate(ramp_time):
 
 
 def input_ramp(t, ramp_time, *, rate=None):
-    """Smooth 0→1 ramp of the inputs (C¹ smoothstep over ``ramp_time`` [s]; 0 = step).
-    ``rate``: its :func:`ramp_rate`, when computed already (``ramp_time`` is not read)."""
+    """Smooth 0→1 ramp of the inputs at time ``t`` [s] from the braking onset (C¹
+    smoothstep over ``ramp_time`` [s]; 0 = step): the factor every input of a
+    :class:`~twqd_jax.Maneuver` is multiplied by. ``rate``: its :func:`ramp_rate` [1/s],
+    when computed already (``ramp_time`` is not read)."""
     s = jnp.clip(t * (ramp_rate(ramp_time) if rate is None else rate), 0.0, 1.0)
     return s * s * (3.0 - 2.0 * s)
 
