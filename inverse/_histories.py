@@ -71,6 +71,7 @@ from ._diagnostics import ar1_estimate, significant_rho
 from ._loss import simulate_marks, weighted_residuals, whiten
 from ._problem import DEFAULT_BOUNDS, Problem, _assemble, sigmoid_np, z_from_theta
 from ._profile import CHI2_95
+from ._solver import best_start, solve
 
 # the Maneuver fields that accept a tj.Profile (docs/model.md §4.10; not public in twqd_jax)
 PROFILE_NAMES = ("steering_wheel_angle", "brake_torque_front", "brake_torque_rear")
@@ -382,8 +383,6 @@ def ramp_start(obs, params, setup, prob, rec0, data):
         (values, ramp [s], loss, loss of the constant fit at the same weights), or None
         where the ramp is an unknown or given a prior already.
     """
-    from ._solver import best_start, solve
-
     if "ramp_time" in prob.names or any(pr.name == "ramp_time" for pr in prob.priors):
         return None
     known = {k: v for k, v in (setup.get("known") or {}).items() if k != "ramp_time"}
