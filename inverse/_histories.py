@@ -1,8 +1,9 @@
 """Input histories from the marks: brake and steering profiles on knots (docs/model.md §8).
 
 :func:`fit_histories` starts from the constant-input fit of :func:`inverse.reconstruct`
-and replaces each named input by a :class:`twqd_jax.Profile` on ``k`` knots evenly spaced
-over the fitted braking time (from the onset to the stop, or to the impact). The
+and replaces each named input by a :class:`twqd_jax.Profile` on ``k`` knots over the
+fitted braking time (from the onset to the stop, or to the impact; evenly spaced, or
+two around a pedal release the start found and the rest even on each side). The
 unknowns are v0, the knot values and the other unknowns of the constant fit (nuisances
 included), in the bounded reparametrisation of :mod:`inverse._problem`; the objective is
 
@@ -33,10 +34,17 @@ The sequence (each step printed through ``progress``):
    lowers the misfit by more than χ²₁(0.95)/2, the fit starts there instead (its v0 and
    nuisances; each brake history that fit's ramped torque sampled at the knots,
    :func:`ramped_knots`), without the staged stage 1 and the locking-torque start.
+   Without anti-lock, the constant fit is also redone with a pedal release
+   (:func:`release_start`: a level, a release time and the fraction left, on knots that
+   follow the release; a batched scan, then Levenberg–Marquardt); where that lowers the
+   misfit by more than χ²₂(0.95)/2 (and below the ramped start's by χ²₁(0.95)/2) the fit
+   starts there instead, on its knots, without the staged stage 1 and the locking-torque
+   start, and the result warns that v0's interval is too narrow
+   (:func:`release_caution`: after a release the rolling wheels lay little rubber).
 2. Stage 1 (nuisances held at their prior means) at a strong smoothness λ = 10⁶
    (near-straight histories), then the noise level s² and AR(1) ρ re-estimated from its
    residuals: the constant fit's are inflated wherever a constant input misfits. (After
-   the ramped start: s² and ρ from the start's residuals.)
+   the ramped or release start: s² and ρ from the start's residuals.)
 3. λ unless given (``smoothness=``): generalised cross-validation on the problem
    linearised at that point, GCV(λ) = m‖r_λ‖² / (m − tr A_λ)², r_λ the linearised data
    residuals after the regularised Gauss–Newton step and A_λ its influence matrix, over
@@ -87,6 +95,19 @@ STAGED = True  # first fit with the nuisances held at their prior means (see fit
 LOCK_START = True  # brake knots start at the locking torque (lock_level_start)
 RAMP_START = True  # with the pedal ramp known: a constant fit with it free first (ramp_start)
 RAMP_STARTS = (0.2, 0.5, 0.9)  # s: the ramp times that constant fit starts from
+RELEASE_START = True  # a constant fit with a pedal release (a step down) first (release_start)
+RELEASE_SCAN = tuple(np.linspace(0.3, 0.95, 14))  # release times scanned (of the braking time)
+RELEASE_SCAN_FRACTIONS = (0.3, 0.6)  # torque left after the release, of the locking torque
+RELEASE_SCAN_V0 = (1.0, 1.03, 1.07, 1.12, 1.18, 1.25)  # v0 scanned, of the start's
+RELEASE_LM_STARTS = 4  # LM solves: from the scan's best in each band of release times
+RELEASE_SKIP = 6.0  # LM from a band only if its best scan misfit is within this × the best
+RELEASE_WALK, RELEASE_WALK_STEPS = 0.03, 4  # v0 steps (relative) along the valley, at most
+RELEASE_GAP = 0.1  # s: the knots around a release found (two), apart
+RELEASE_BOUNDS = (0.05, 0.98)  # release time bounds, fractions of the braking time
+RELEASE_FRACTION = (0.02, 1.0)  # bounds of the torque left after the release, of its level
+RELEASE_ITER = 30  # Levenberg–Marquardt iterations per release start, at most
+RELEASE_TOL = dict(gtol=1e-6, ftol=1e-6, xtol=1e-8)
+CHI2_95_2 = 5.991464547107979  # χ²₂ quantile at 0.95 (the release adds two unknowns)
 
 
 def check_profiles(profiles, smoothness=None) -> dict:
@@ -287,8 +308,34 @@ def _jacobian(hp, x):
     return np.asarray(J), np.asarray(r), aux
 
 
-def _knot_times(t_end, k):
-    return np.linspace(0.0, t_end, k)
+def _split_times(t_rel, t_end, k, n_a, xp=np):
+    """k knot times [s]: ``n_a`` evenly over 0 – t_rel − g, the rest evenly over
+    t_rel + g – ``t_end``, g = :data:`RELEASE_GAP`/2 (NumPy or jnp; smooth in t_rel, and
+    ``n_a`` may be traced)."""
+    g = 0.5 * RELEASE_GAP
+    i = xp.arange(k)
+    before = i * (t_rel - g) / (n_a - 1)
+    after = t_rel + g + (i - n_a) * (t_end - t_rel - g) / (k - n_a - 1)
+    return xp.where(i < n_a, before, after)
+
+
+def _split_count(t_rel, t_end, k):
+    """How many of k ≥ 4 knots :func:`_split_times` puts before a release at ``t_rel``
+    [s]: in proportion to the time there, at least two on each side."""
+    g = 0.5 * RELEASE_GAP
+    a, b = t_rel - g, t_rel + g
+    return int(np.clip(round(k * a / max(a + t_end - b, 1e-9)), 2, k - 2))
+
+
+def _knot_times(t_end, k, t_rel=None):
+    """k knot times [s] over 0–``t_end``: evenly spaced, or, with a release at ``t_rel``
+    [s], two of them :data:`RELEASE_GAP` apart around it and the rest spread evenly before
+    and after (:func:`_split_count`): a step between evenly spaced knots becomes a ramp
+    over a whole spacing (measured on a 12 m/s release case: v0 −11% at the release start's
+    optimum on 8 even knots; on 24 the truth within the misfit's flat ridge)."""
+    if t_rel is None or k < 4 or not RELEASE_GAP < t_rel < t_end - RELEASE_GAP:
+        return np.linspace(0.0, t_end, k)
+    return _split_times(t_rel, t_end, k, _split_count(t_rel, t_end, k))
 
 
 # which wheels (FL, FR, RL, RR) a brake input acts on
@@ -354,13 +401,14 @@ def fitted_stop_time(hp, x, dt, duration) -> float:
     return float(traj.stop_time) if bool(traj.stopped) else float("nan")
 
 
-def respan(hp, x, times, t_end):
-    """Knots placed anew over 0–``t_end`` [s], each history interpolated at them: the new
+def respan(hp, x, times, t_end, t_rel=None):
+    """Knots placed anew over 0–``t_end`` [s] (two around a release at ``t_rel`` [s] for
+    the brake histories, :func:`_knot_times`), each history interpolated at them: the new
     solver coordinates and knot times (same counts, so nothing recompiles)."""
     th = hp.theta(x).copy()
     new_times, j = {}, hp.p_o
     for n, k in zip(hp.hist, hp.sizes):
-        new_times[n] = _knot_times(t_end, k)
+        new_times[n] = _knot_times(t_end, k, t_rel if n in _AXLE_WHEELS else None)
         th[j:j + k] = np.interp(new_times[n], times[n], th[j:j + k])
         j += k
     hp.c = dict(hp.c, times={n: jnp.asarray(v, jnp.float64) for n, v in new_times.items()})
@@ -404,6 +452,229 @@ def ramp_start(obs, params, setup, prob, rec0, data):
     loss0 = float(solve(prob, None, max_iter=0, guide_iter=0, data=data, z0=z0)["loss"][0])
     values = dict(zip(prob_r.names, (float(v) for v in out["theta"][b])))
     return values, values.pop("ramp_time"), float(out["loss"][b]), loss0
+
+
+def release_knots(level, t_rel, frac, times, width):
+    """Knot values at ``times`` [s] of a pedal released at ``t_rel`` [s]: ``level`` before,
+    ``frac`` × ``level`` after, the step smoothed over ``width`` [s] (a logistic) so that
+    the knots move continuously with ``t_rel`` (jnp or NumPy inputs)."""
+    return level * (1.0 - (1.0 - frac) * jax.nn.sigmoid((times - t_rel) / width))
+
+
+def _release_map(q, arr, layout):
+    """History solver coordinates x and knot times [s] of the release start's coordinates
+    q = (x of the other unknowns, z of each brake history's level, z of the release time,
+    z of the fraction left): each brake history :func:`release_knots` on knots that follow
+    the release (:func:`_split_times`, ``arr["n_a"]`` of them before it), any other
+    history held at its start ``arr["x_held"]`` on its own knots. ``layout`` (static):
+    (p_o, histories, sizes, brakes)."""
+    p_o, hist, sizes, brakes = layout.value
+    lo, hi = arr["lo"], arr["hi"]
+    nb = len(brakes)
+    t_rel = _theta(q[p_o + nb], arr["t_lo"], arr["t_hi"])
+    frac = _theta(q[p_o + nb + 1], RELEASE_FRACTION[0], RELEASE_FRACTION[1])
+    parts, times, j = [q[:p_o]], dict(arr["times"]), p_o
+    for n, k in zip(hist, sizes):
+        if n in brakes:
+            times[n] = _split_times(t_rel, arr["t_end"], k, arr["n_a"][n], jnp)
+            level = _theta(q[p_o + brakes.index(n)], lo[j], hi[j])
+            th = release_knots(level, t_rel, frac, times[n], 0.1 * RELEASE_GAP)
+            u = jnp.clip((th - lo[j:j + k]) / (hi[j:j + k] - lo[j:j + k]), 1e-6, 1 - 1e-6)
+            parts.append(jnp.log(u) - jnp.log1p(-u))
+        else:
+            parts.append(arr["x_held"][j:j + k])
+        j += k
+    return jnp.concatenate(parts), times
+
+
+def _release_rows(q, arr, layout, c):
+    x, times = _release_map(q, arr, layout)
+    return _residuals(x, dict(c, times=times))[0]
+
+
+@jax.jit
+def _release_jac(q, arr, layout, c):
+    """Residual rows of the release start at q and their forward-mode Jacobian in q."""
+    f = lambda z: _release_rows(z, arr, layout, c)  # noqa: E731
+    return f(q), jax.jacfwd(f)(q)
+
+
+@jax.jit
+def _lm_release(st, r, J):
+    return tj.lm_step(st, r, J, max_iter=RELEASE_ITER, **RELEASE_TOL)
+
+
+def _release_lm(q0, arr, layout, c, hold=None):
+    """Levenberg–Marquardt on the release start's rows from q0, coordinate ``hold`` (an
+    index) held where given: (q, misfit ½‖r‖², iterations)."""
+    q0 = np.asarray(q0, float)
+    keep = np.array([i for i in range(q0.size) if i != hold])
+    z, st = jnp.asarray(q0[keep]), None
+    for _ in range(RELEASE_ITER + 2):
+        q = jnp.asarray(q0).at[keep].set(z)
+        r, J = _release_jac(q, arr, layout, c)
+        st = tj.lm_init(z, r) if st is None else st
+        st = _lm_release(st, r, J[:, keep])
+        if bool(st.done):
+            break
+        z = st.z_try
+    return np.asarray(jnp.asarray(q0).at[keep].set(st.z)), float(st.loss), int(st.it)
+
+
+@jax.jit
+def _release_scan(qs, n_as, arr, layout, c):
+    """The residual rows of a batch of release-start coordinates ``qs`` (one row each),
+    ``n_as`` the knots before each one's release."""
+    return jax.vmap(lambda q, n: _release_rows(q, dict(arr, n_a=n), layout, c))(qs, n_as)
+
+
+def _logit(v, lo, hi, clip=1e-4):
+    u = min(max((float(v) - lo) / (hi - lo), clip), 1.0 - clip)
+    return math.log(u) - math.log1p(-u)
+
+
+def release_start(hp, th_other, start_k, times, t_end, say, *, dt, x_const):
+    """The constant-input fit redone with a pedal release: a start for the histories.
+
+    A driver who eases off before the stop leaves marks that fade where the wheels roll
+    again; the constant fit explains their length by another speed instead, and from it
+    L-BFGS on the knots does not find the release (measured on test (b) of
+    tests/test_histories.py; docs/model.md §8.17). Here each brake history is a level
+    held until a release time t_r [s] and a fraction f of it after (one pedal: t_r and f
+    shared by the axles; :func:`release_knots` at the knots, smoothed over a quarter of
+    the knot spacing), fitted with v0 and every other unknown by Levenberg–Marquardt
+    (:func:`twqd_jax.lm_step`) on the history fit's own rows and weights, with the
+    history fit's Jacobian chained through that map. The misfit is multimodal in t_r, so
+    a scan comes first (forward runs only, batched): t_r at :data:`RELEASE_SCAN` of the
+    braking time, the torque left at :data:`RELEASE_SCAN_FRACTIONS` of the locking torque,
+    v0 at :data:`RELEASE_SCAN_V0` of the start's, the levels the start's; LM then runs from the best candidate of each of :data:`RELEASE_LM_STARTS` bands of
+    t_r (bands scoring within :data:`RELEASE_SKIP` × the best). f = 1 is the constant
+    input, so the start is used only where the misfit falls below the constant fit's by
+    more than χ²₂(0.95)/2 (two more unknowns).
+
+    Args:
+        hp: the :class:`HistoryProblem`.  th_other: the other unknowns' start (physical).
+        start_k: {name: knot values} of the constant start.  times: {name: knot times}.
+        t_end: the braking time the knots span [s].  say: progress callable.
+        dt: the fit's step [s].  x_const: the history solver
+        coordinates of the constant fit itself (its misfit is the one to beat).
+
+    Returns:
+        (x, info): the history solver coordinates of the best release and a dict
+        (``release_time`` [s], ``fraction``, ``levels`` [N m], ``v0`` [m/s], ``loss``,
+        ``loss_constant``, ``iterations``, ``used``, ``knot_times`` [s] the knots x is
+        on), or None without a brake history of 4 knots or more, or without room for a
+        release in the braking time.
+    """
+    brakes = tuple(n for n in hp.hist if n in _AXLE_WHEELS)
+    if not brakes:
+        return None
+    th0 = np.concatenate([th_other] + [start_k[n] for n in hp.hist])
+    x0 = z_from_theta(th0, hp.lo, hp.hi, clip=1e-4)
+    # the release time's bounds: a gap clear of both ends of the knots' span
+    t_lo = max(RELEASE_BOUNDS[0] * t_end, RELEASE_GAP)
+    t_hi = min(RELEASE_BOUNDS[1] * t_end, t_end - RELEASE_GAP)
+    if not t_lo < t_hi or any(hp.sizes[hp.hist.index(n)] < 4 for n in brakes):
+        return None
+    arr = dict(lo=hp.c["lo"], hi=hp.c["hi"], times=hp.c["times"], x_held=jnp.asarray(x0),
+               t_lo=jnp.asarray(t_lo), t_hi=jnp.asarray(t_hi), t_end=jnp.asarray(t_end))  # fmt: skip
+    layout = _Static((hp.p_o, hp.hist, hp.sizes, brakes))
+    first = {n: hp.p_o + sum(hp.sizes[:hp.hist.index(n)]) for n in brakes}
+    # the levels: the start's torques; the torque left after the release scanned as a
+    # fraction of the locking torque (the median over the windows where the start keeps
+    # the wheels locked): a fraction of a torque above it may still lock, showing no
+    # release, and a start at the locking torque itself does not lock the wheels at all
+    # (the tire's peak force exceeds its sliding force)
+    locked = lock_level_start(hp, th_other, hp.hist, times, start_k, t_end, dt)
+    level = {n: float(np.max(start_k[n])) for n in brakes}
+    lock = {n: float(np.median(locked[n])) for n in brakes}
+    base = list(x0[:hp.p_o]) + [_logit(level[n], hp.lo[first[n]], hp.hi[first[n]])
+                                 for n in brakes]  # fmt: skip
+    r_c = np.asarray(_residuals(jnp.asarray(x_const), hp.c)[0])
+    loss_c = 0.5 * float(r_c @ r_c)
+    # a scan of release times, fractions and speeds (forward runs only, one batched call):
+    # the misfit is multimodal in the release time (measured on test (b): from 0.74 of the
+    # braking time LM ends at a misfit 94.6, from 0.775 at 20.3, the truth's basin); v0 at
+    # RELEASE_SCAN_V0 × the start's, never below it (the marks the constant fit explains
+    # as a locked stop from v0 are, released, a locked stop down to the release speed:
+    # v0 is higher; a 12 m/s case whose wheels roll 1.8 s after the release had its
+    # constant fit at 10.6 m/s)
+    iv = hp.other.index("v0") if "v0" in hp.other else None
+    factors = RELEASE_SCAN_V0 if iv is not None else (1.0,)
+    v_lo, v_hi = (hp.lo[iv], hp.hi[iv]) if iv is not None else (0.0, 1.0)
+    v_start = float(th_other[iv]) if iv is not None else 0.0
+    n0 = brakes[0]
+
+    def split(t):  # knots before a release at t [s], per brake history
+        return {n: _split_count(min(max(t, t_lo), t_hi), t_end, hp.sizes[hp.hist.index(n)])
+                for n in brakes}  # fmt: skip
+
+    cands, starts = [], []
+    for ft in RELEASE_SCAN:
+        for c in RELEASE_SCAN_FRACTIONS:
+            f = min(max(c * lock[n0] / level[n0], RELEASE_FRACTION[0] * 1.01), 0.95)
+            for g in factors:
+                q = np.array(base + [_logit(ft * t_end, t_lo, t_hi), _logit(f, *RELEASE_FRACTION)])
+                if iv is not None:
+                    q[iv] = _logit(g * v_start, v_lo, v_hi)
+                cands.append((ft, f, g))
+                starts.append(q)
+    n_as = [split(ft * t_end) for ft, _, _ in cands]
+    n_batch = {n: jnp.asarray([d[n] for d in n_as]) for n in brakes}
+    r = np.asarray(_release_scan(jnp.asarray(np.array(starts)), n_batch, arr, layout, hp.c))
+    scan = np.where(np.all(np.isfinite(r), axis=1), 0.5 * np.sum(r * r, axis=1), np.inf)
+    # LM from the best candidate in each of RELEASE_LM_STARTS bands of release times: the
+    # best few overall sit side by side (measured on test (b), seed 3: all three at 0.9-0.95
+    # of the braking time, none in the truth's basin at 0.77)
+    bands = np.array_split(np.arange(len(RELEASE_SCAN)), RELEASE_LM_STARTS)
+    per = len(RELEASE_SCAN_FRACTIONS) * len(factors)  # candidates per release time
+    order = [min((per * i + k for i in b for k in range(per)), key=lambda c: scan[c])
+             for b in bands]  # fmt: skip
+    # not from a band whose best scores over RELEASE_SKIP × the best overall (measured on
+    # test (b), seeds 3-5: the truth's basin scored 2.2-3.5 × the best, the early bands
+    # 9-16 × and their LM ended at 2-40 × the truth basin's misfit)
+    order = [c for c in order if scan[c] <= RELEASE_SKIP * min(scan)]
+    best = None
+    for i in order:
+        arr_i = dict(arr, n_a=split(cands[int(i)][0] * t_end))
+        q, loss, its = _release_lm(starts[int(i)], arr_i, layout, hp.c)
+        if best is None or loss < best[1]:
+            best = (q, loss, its, arr_i)
+    q, loss, its, arr_i = best
+    # then along v0: LM with v0 held at RELEASE_WALK steps from the best, each way while
+    # the misfit falls. The misfit has a curved valley where a higher v0 trades against an
+    # earlier release, along which LM crawls (measured on a 12 m/s release case: LM ended
+    # at v0 11.02 m/s, misfit 4.65, after 30 and after 80 iterations alike; v0 held at
+    # 12.0 reached 1.94, the release at 0.82 s against the true 0.825 s)
+    walk = []
+    if iv is not None:
+        for sign in (1.0, -1.0):
+            for _ in range(RELEASE_WALK_STEPS):
+                qv = np.array(q, float)
+                v = float(_theta(qv[iv], v_lo, v_hi)) * (1.0 + sign * RELEASE_WALK)
+                qv[iv] = _logit(v, v_lo, v_hi)
+                qw, lw, iw = _release_lm(qv, arr_i, layout, hp.c, hold=iv)
+                walk.append((v, lw))
+                if not lw < loss:
+                    break
+                q, loss, its = qw, lw, its + iw
+    x, knots = _release_map(q, arr_i, layout)
+    x, q = np.asarray(x), np.asarray(q)
+    nb = len(brakes)
+    t_rel = float(_theta(q[hp.p_o + nb], t_lo, t_hi))
+    frac = float(_theta(q[hp.p_o + nb + 1], *RELEASE_FRACTION))
+    levels = {n: float(_theta(q[hp.p_o + i], hp.lo[first[n]], hp.hi[first[n]]))
+              for i, n in enumerate(brakes)}  # fmt: skip
+    used = loss < loss_c - 0.5 * CHI2_95_2
+    v0 = float(hp.theta(x)[hp.other.index("v0")]) if "v0" in hp.other else float("nan")
+    info = dict(release_time=t_rel, fraction=frac, levels=levels, v0=v0, loss=loss,
+                loss_constant=loss_c, iterations=its, used=bool(used),
+                v0_walk=[[float(v), float(w)] for v, w in walk],
+                knot_times={n: np.asarray(v).tolist() for n, v in knots.items()})  # fmt: skip
+    say(f"history fit: the constant fit with a pedal release: at {t_rel:.2f} s to "
+        f"{frac:.2f} of the torque, v0 {v0:.2f} m/s, misfit {loss:.2f} against {loss_c:.2f}"
+        + ("; the histories start from it" if used else "; not used"))  # fmt: skip
+    return x, info
 
 
 def ramped_knots(value, times, ramp, ramp_base):
@@ -499,9 +770,58 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
                                  lo + pad, hi - pad)  # fmt: skip
     hp = HistoryProblem(prob, data, profiles, times, bounds_k, scales)
     th_other = np.array([start_vals[n] for n in hp.other], float)
+    # a pedal eased off before the stop: start from the constant fit with a release
+    release_info, released, x_rel = None, False, None
+    # (after the ramped start too: a release also fits a ramp's misfit down, measured on a
+    # 12 m/s release case without priors: the ramp free gave misfit 21.0 against 60.5)
+    if (RELEASE_START and not bool(prob.base.anti_lock)
+            and any(n in _AXLE_WHEELS for n in hist)):  # fmt: skip
+        const = {n: float(rec0.values[n]) if n in rec0.values else float(getattr(prob.base, n))
+                 for n in hist}  # fmt: skip
+        th_c = np.concatenate([np.array([rec0.values.get(n, start_vals[n]) for n in hp.other],
+                                        float)] + [np.full(profiles[n], const[n]) for n in hist])  # fmt: skip
+        got = release_start(hp, th_other, start_k, times, t_end, say, dt=dt,
+                            x_const=z_from_theta(th_c, hp.lo, hp.hi, clip=1e-4))  # fmt: skip
+        if got is not None:
+            x_rel, release_info = got
+            released = release_info["used"]
+            if released and ramped:  # the better of the two, the release one unknown more
+                released = release_info["loss"] < ramp_info["loss"] - 0.5 * CHI2_95
+                release_info["used"], ramp_info["used"] = bool(released), not released
+                ramped = not released
+                say("history fit: the " + ("release" if released else "ramped")
+                    + " start fits better; the histories start from it")  # fmt: skip
+    if released:
+        # its own braking time: the knots span the release start's stop, the step
+        # sampled there anew; no staged first fit and no locking-torque start (both would
+        # undo the release: the stage's λ = 10⁶ flattens it, the lock level is the
+        # constant fit's)
+        staged = False
+        hp.c = dict(hp.c, times={n: jnp.asarray(v, jnp.float64)
+                                 for n, v in release_info["knot_times"].items()})  # fmt: skip
+        t_stop = fitted_stop_time(hp, x_rel, dt, prob.duration)
+        h = min(float(times[n][1] - times[n][0]) for n in hist)
+        th_rel = hp.theta(x_rel)
+        if math.isfinite(t_stop) and abs(t_stop - t_end) > 0.5 * h:
+            t_end = t_stop
+        t_rel = release_info["release_time"]
+        times = {n: _knot_times(t_end, k, t_rel if n in _AXLE_WHEELS else None)
+                 for n, k in profiles.items()}  # fmt: skip
+        hp.c = dict(hp.c, times={n: jnp.asarray(v, jnp.float64) for n, v in times.items()})
+        release_info["knot_times_end_s"] = t_end
+        th_other = th_rel[:hp.p_o]
+        j = hp.p_o
+        for n, k in zip(hist, hp.sizes):
+            if n in _AXLE_WHEELS:
+                start_k[n] = np.asarray(release_knots(
+                    release_info["levels"][n], t_rel, release_info["fraction"], times[n],
+                    0.1 * RELEASE_GAP))  # fmt: skip
+            else:
+                start_k[n] = th_rel[j:j + k]
+            j += k
     # the locking-torque start, not after the ramped start: measured on test (a), the knots
     # lowered to the locking torque unlocked the wheels (the start's s² 164 against 56)
-    lock_start = LOCK_START and not bool(prob.base.anti_lock) and not ramped
+    lock_start = LOCK_START and not bool(prob.base.anti_lock) and not ramped and not released
     if lock_start:  # (with ABS: a demand the modulator caps)
         start_k = lock_level_start(hp, th_other, hist, times, start_k, t_end, dt)
     th0 = np.concatenate([th_other] + [start_k[n] for n in hist])
@@ -577,10 +897,10 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         noise.append(renoise(x))
         say(f"history fit: noise level s2 = {noise[-1][0]:.3g}, AR(1) rho = {noise[-1][1]:.2f} "
             f"from its residuals")
-    elif ramped:  # the ramped start: the noise level of its own residuals
+    elif ramped or released:  # the ramped or release start: its own residuals' noise
         noise.append(renoise(x))
         say(f"history fit: noise level s2 = {noise[-1][0]:.3g}, AR(1) rho = {noise[-1][1]:.2f} "
-            f"from the residuals of the ramped start")
+            f"from the residuals of the {'ramped' if ramped else 'release'} start")
     if smoothness is None:
         lam, scores0, dofs0 = choose(x)
         say(f"history fit: smoothness λ = {lam:g} by GCV over {len(LAMBDA_GRID)} values")
@@ -608,7 +928,8 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         if math.isfinite(t_stop) and abs(t_stop - t_end) > 0.5 * h:
             say(f"history fit: the fitted stop is at {t_stop:.2f} s: knots placed anew over "
                 f"0–{t_stop:.2f} s, refitting")
-            x, times = respan(hp, x, times, t_stop)
+            x, times = respan(hp, x, times, t_stop,
+                              release_info["release_time"] if released else None)
             t_end = t_stop
             x, opt_info = _lbfgs(hp, x, lam, max_iter, say)
             n_fits += 1
@@ -655,6 +976,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         gcv_optimum=None if scores1 is None else scores1.tolist(),
         knot_times_end_s=t_end, optimizer="optax.lbfgs (zoom line search)",
         staged=staged, lock_level_start=bool(lock_start), ramp_start=ramp_info,
+        release_start=release_info,
         noise_s2=hp.noise()[0], noise_rho=hp.noise()[1], noise_history=[list(v) for v in noise],
         iterations=opt_info["iterations"], converged=opt_info["converged"],
         loss=opt_info["loss"], fits=n_fits, data_loss=0.5 * float(rd @ rd),
@@ -694,6 +1016,24 @@ def disagreement(values, constant_fit, names=("v0", "impact_speed")) -> list:
                        f"trust the history fit only where it converged and its residuals "
                        f"show no structure, and report both")  # fmt: skip
     return out
+
+
+def release_caution(release, constant_fit) -> list:
+    """A warning where the history fit started from a pedal release (``release``, the
+    :func:`release_start` info; ``constant_fit`` as ``info["histories"]["constant_fit"]``
+    holds it): after the release the wheels roll and lay little rubber, so the marks bound
+    the speed there only weakly, and a higher v0 trades against an earlier release along a
+    valley of the misfit that the Laplace interval, a local quadratic, does not follow
+    (measured on test (b) of tests/test_histories.py: the interval missed the true v0 on
+    two of three noise draws; docs/model.md §8.17)."""
+    if not release or not release.get("used"):
+        return []
+    ci = constant_fit.get("v0", {}).get("ci95")
+    also = (f"; report the constant-input fit's v0 interval [{ci[0]:.2f}, {ci[1]:.2f}] m/s "
+            f"beside it" if ci else "")  # fmt: skip
+    return [f"the history fit starts from a pedal release at {release['release_time']:.2f} s: "
+            f"after it the marks bound the speed only weakly and v0's interval is too narrow"
+            + also]
 
 
 def merge(rec0, fit) -> object:
@@ -746,6 +1086,7 @@ def merge(rec0, fit) -> object:
     if not hinfo["converged"]:
         warnings.append("the history fit did not meet its convergence test")
     warnings += disagreement(values, hinfo["constant_fit"])
+    warnings += release_caution(hinfo.get("release_start"), hinfo["constant_fit"])
     info["warnings"] = warnings
     return dataclasses.replace(
         rec0, estimate=estimate, values=values, std=std, ci95=ci95, covariance=cov,

@@ -141,6 +141,23 @@ def test_ramped_knots_times_the_onset_ramp_give_the_slower_pedal():
     assert H.ramped_knots(1400.0, [0.0], 0.6, 0.0)[0] == 0.0
 
 
+def test_release_knots_step_down_at_the_release_time_and_move_with_it():
+    # the release start's history (release_start): the level before t_r, f × level after,
+    # the two levels' midpoint at t_r itself, and the knots continuous in t_r (LM moves
+    # it): a shift by a tenth of the width changes no knot by more than 3% of the step
+    t = np.linspace(0.0, 3.0, 8)
+    w = 0.25 * (t[1] - t[0])
+    v = np.asarray(H.release_knots(1500.0, 2.1, 1.0 / 3.0, t, w))
+    assert np.allclose(v[t < 2.1 - 4 * w], 1500.0, rtol=2e-2)
+    assert np.allclose(v[t > 2.1 + 4 * w], 500.0, rtol=6e-2)
+    assert float(H.release_knots(1500.0, 2.1, 1.0 / 3.0, 2.1, w)) == pytest.approx(1000.0)
+    # f = 1: the constant input (the start the release competes with)
+    assert np.allclose(np.asarray(H.release_knots(1500.0, 2.1, 1.0, t, w)), 1500.0, rtol=1e-12)
+    v2 = np.asarray(H.release_knots(1500.0, 2.1 + 0.1 * w, 1.0 / 3.0, t, w))
+    assert 0.0 < np.max(np.abs(v2 - v)) < 0.03 * 1000.0
+    assert np.all(v2 >= v)  # a later release: more torque at every knot
+
+
 def test_synthesize_takes_histories():
     # a constant history lays the marks of the constant input; the source names the knots
     p = tj.default_params()
@@ -191,6 +208,11 @@ def test_constant_torques_history_v0_within_the_lm_interval(constant_case):
     assert ramp is not None and not ramp["used"], ramp
     assert ramp["loss"] > ramp["loss_constant"] - 0.5 * inverse.CHI2_95
     assert abs(ramp["ramp_time"] - 0.15) < 0.1, ramp
+    # and no pedal release: the release start finds none lower by χ²₂(0.95)/2
+    rel = info["release_start"]
+    assert rel is not None and not rel["used"], rel
+    assert rel["loss"] > rel["loss_constant"] - 0.5 * H.CHI2_95_2
+    assert not any("too narrow" in w for w in rec.warnings)
 
 
 def test_profiles_shapes_identifiability_and_json(constant_case, tmp_path):
@@ -311,6 +333,62 @@ def test_history_fit_outside_the_constant_fits_interval_is_flagged():
     assert H.disagreement({"mu_scale": 2.0}, const) == []  # only the speeds are compared
 
 
+def test_a_history_fit_from_a_release_warns_that_its_v0_interval_is_too_narrow():
+    const = {"v0": {"value": 17.5, "std": 0.67, "ci95": [16.22, 18.86]}}
+    rel = {"used": True, "release_time": 2.2}
+    (w,) = H.release_caution(rel, const)
+    assert "2.20 s" in w and "too narrow" in w and "[16.22, 18.86]" in w
+    assert H.release_caution(dict(rel, used=False), const) == []
+    assert H.release_caution(None, const) == []
+
+
+@pytest.fixture(scope="module")
+def release_start_case():
+    """A 12 m/s stop released to a third of the torque at 0.8 s (the wheels then roll
+    1.8 s), 3% noise, marks at dt = 0.5 ms; the constant fit without priors and the
+    history fit's release start on 2 × 8 knots, the history fit itself not run (fast)."""
+    t_r = 0.8
+    front = tj.Profile([0.0, t_r, t_r + 0.05], [1500.0, 1500.0, 500.0])
+    rear = tj.Profile([0.0, t_r, t_r + 0.05], [950.0, 950.0, 320.0])
+    truth = tj.Maneuver(12.0, 0.0, front, rear, ramp_time=0.15)
+    obs = _marks(truth, _stop_time(truth)[1] + 2.0, seed=1)
+    got, orig = {}, H.release_start
+
+    class Stop(Exception):
+        pass
+
+    def keep(*a, **k):
+        out = orig(*a, **k)
+        got.update(out[1])
+        raise Stop
+
+    H.release_start = keep
+    try:
+        with pytest.raises(Stop):
+            inverse.reconstruct(obs, tj.default_params(), profile=False, default_priors=False,
+                                n_starts=2, profiles={"brake_torque_front": 8,
+                                                      "brake_torque_rear": 8})  # fmt: skip
+    finally:
+        H.release_start = orig
+    return t_r + 0.025, got
+
+
+def test_release_start_finds_the_release_and_the_speed(release_start_case):
+    # the constant fit explains the dark marks as a locked stop (v0 −11% here); the release
+    # start finds the step (measured: at 0.873 s against the true midpoint 0.825 s, v0
+    # 11.69 m/s, −2.6%) with a misfit far below the constant fit's, on knots that follow it
+    t_mid, rel = release_start_case
+    assert rel["used"] and rel["loss"] < 0.2 * rel["loss_constant"], rel
+    assert abs(rel["release_time"] - t_mid) < 0.15, rel
+    assert abs(rel["v0"] / 12.0 - 1.0) < 0.05, rel  # (twice what is achieved: v0 is weakly bound)
+    assert 0.1 < rel["fraction"] < 0.6, rel  # the truth's third
+    for n, t in rel["knot_times"].items():
+        t = np.asarray(t)
+        assert np.all(np.diff(t) > 0) and t[0] == 0.0
+        # two knots a gap apart around the release
+        assert np.any(np.isclose(np.diff(t), H.RELEASE_GAP)) and np.min(np.abs(t - rel["release_time"])) < H.RELEASE_GAP
+
+
 @pytest.mark.slow
 def test_pedal_applied_over_0_6_s_v0_within_2_percent():
     # measured 2026-12-21 with the ramped start (the constant fit redone with the ramp
@@ -334,17 +412,12 @@ def test_pedal_applied_over_0_6_s_v0_within_2_percent():
     assert abs(rec.values["v0"] / 20.0 - 1.0) < 0.02, _say(rec)
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(reason="measured (release at 2.075 s, stop 3.075 s): v0 19.18-19.49 m/s "
-                   "(+6.6 to +8.3%, moved by rounding: every fit stops at its iteration cap; "
-                   "the constant fit 17.50 [16.22, 18.86]) and no release found: the knots "
-                   "stay near the locking level over 0-2.35 s, a local optimum (from a start "
-                   "at the truth the same loss is 20% lower; docs/model.md §8.17)",
-                   strict=False)
-def test_release_time_within_0_15_s_and_v0_within_2_percent():
-    # (b): locked braking, then the torques drop to a third (the wheels roll again) 1 s
-    # before the marks end; the release is where the recovered front history crosses the
-    # midpoint of its levels: within 0.15 s, v0 within 2%
+@pytest.fixture(scope="module")
+def release_case():
+    """(b): locked braking, then the torques drop to a third (the wheels roll again) 1 s
+    before the marks end; the reconstruction on 2 × 8 knots with the default priors:
+    (release midpoint [s], the history fit's release time [s], the reconstruction)."""
+
     def released(t):
         f = tj.Profile([0.0, t, t + 0.05], [1500.0, 1500.0, 500.0])
         r = tj.Profile([0.0, t, t + 0.05], [950.0, 950.0, 320.0])
@@ -362,12 +435,37 @@ def test_release_time_within_0_15_s_and_v0_within_2_percent():
     obs = _marks(truth, reach + 2.0)
     rec = inverse.reconstruct(obs, tj.default_params(),
                               profiles={"brake_torque_front": 8, "brake_torque_rear": 8})  # fmt: skip
+    # the release: where the recovered front history crosses the midpoint of its levels
     prof = rec.profiles["brake_torque_front"]
     tt = np.linspace(0.0, float(prof.times[-1]), 2001)
-    vv = np.interp(tt, prof.times, prof.values)
-    mid = 0.5 * (1500.0 + 500.0)
-    t_hat = float(tt[np.nonzero(vv < mid)[0][0]])
-    assert abs(t_hat - (t_rel + 0.025)) < 0.15, (t_hat, t_rel, _say(rec))
+    below = np.nonzero(np.interp(tt, prof.times, prof.values) < 0.5 * (1500.0 + 500.0))[0]
+    t_hat = float(tt[below[0]]) if below.size else float("nan")
+    return t_rel + 0.025, t_hat, rec
+
+
+@pytest.mark.slow
+def test_release_found_and_v0_interval_flagged_as_too_narrow(release_case):
+    # what is achieved (measured 2026-12-22 on noise seeds 3-5): a release is found,
+    # 0.07-0.25 s from the truth (so within 0.3 s), v0 within 4% (+3.8, -2.6, +1.9%), and
+    # the result warns that v0's interval is too narrow, since it missed on seed 3
+    t_mid, t_hat, rec = release_case
+    assert rec.info["histories"]["release_start"]["used"], _say(rec)
+    assert abs(t_hat - t_mid) < 0.3, (t_hat, t_mid, _say(rec))
+    assert abs(rec.values["v0"] / 18.0 - 1.0) < 0.04, _say(rec)
+    assert any("too narrow" in w for w in rec.warnings), rec.warnings
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="measured 2026-12-22 with the release start (release at 2.075 s, "
+                   "midpoint 2.10 s, stop 3.075 s): the release found at 1.85 s (-0.25 s) and "
+                   "v0 18.68 m/s (+3.8%), 95% [17.86, 19.53]; on noise seeds 4 and 5 +0.07 s, "
+                   "-2.6% and -0.15 s, +1.9%. After the release the rolling wheels lay little "
+                   "rubber, so the marks bound v0 only weakly (docs/model.md §8.17)",
+                   strict=False)
+def test_release_time_within_0_15_s_and_v0_within_2_percent(release_case):
+    # (b), the issue's targets: the release within 0.15 s, v0 within 2%
+    t_mid, t_hat, rec = release_case
+    assert abs(t_hat - t_mid) < 0.15, (t_hat, t_mid, _say(rec))
     assert abs(rec.values["v0"] / 18.0 - 1.0) < 0.02, _say(rec)
 
 
