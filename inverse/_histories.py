@@ -94,7 +94,7 @@ NOISE_RTOL, RHO_ATOL = 0.2, 0.05  # refit while the noise estimate moves more th
 STAGED = True  # first fit with the nuisances held at their prior means (see fit_histories)
 LOCK_START = True  # brake knots start at the locking torque (lock_level_start)
 RAMP_START = True  # with the pedal ramp known: a constant fit with it free first (ramp_start)
-RAMP_STARTS = (0.2, 0.5, 0.9)  # s: the ramp times that constant fit starts from
+RAMP_STARTS = (0.1, 0.2, 0.35, 0.5, 0.7, 0.9)  # s: the ramp times that fit starts from
 RELEASE_START = True  # a constant fit with a pedal release (a step down) first (release_start)
 RELEASE_SCAN = tuple(np.linspace(0.3, 0.95, 14))  # release times scanned (of the braking time)
 RELEASE_SCAN_FRACTIONS = (0.3, 0.6)  # torque left after the release, of the locking torque
@@ -772,9 +772,11 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
     th_other = np.array([start_vals[n] for n in hp.other], float)
     # a pedal eased off before the stop: start from the constant fit with a release
     release_info, released, x_rel = None, False, None
-    # (after the ramped start too: a release also fits a ramp's misfit down, measured on a
-    # 12 m/s release case without priors: the ramp free gave misfit 21.0 against 60.5)
-    if (RELEASE_START and not bool(prob.base.anti_lock)
+    # (not after a ramped start: a release model with v0 and the nuisances free also
+    # lowers the misfit of marks that fade in, measured on test (a), a linear pedal:
+    # misfit 137.3 against the ramped start's 151.9, at v0 24.5 m/s, +22%, and the
+    # history fit from it ended at +19%)
+    if (RELEASE_START and not ramped and not bool(prob.base.anti_lock)
             and any(n in _AXLE_WHEELS for n in hist)):  # fmt: skip
         const = {n: float(rec0.values[n]) if n in rec0.values else float(getattr(prob.base, n))
                  for n in hist}  # fmt: skip
@@ -785,12 +787,6 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         if got is not None:
             x_rel, release_info = got
             released = release_info["used"]
-            if released and ramped:  # the better of the two, the release one unknown more
-                released = release_info["loss"] < ramp_info["loss"] - 0.5 * CHI2_95
-                release_info["used"], ramp_info["used"] = bool(released), not released
-                ramped = not released
-                say("history fit: the " + ("release" if released else "ramped")
-                    + " start fits better; the histories start from it")  # fmt: skip
     if released:
         # its own braking time: the knots span the release start's stop, the step
         # sampled there anew; no staged first fit and no locking-torque start (both would

@@ -345,8 +345,9 @@ def test_a_history_fit_from_a_release_warns_that_its_v0_interval_is_too_narrow()
 @pytest.fixture(scope="module")
 def release_start_case():
     """A 12 m/s stop released to a third of the torque at 0.8 s (the wheels then roll
-    1.8 s), 3% noise, marks at dt = 0.5 ms; the constant fit without priors and the
-    history fit's release start on 2 × 8 knots, the history fit itself not run (fast)."""
+    1.8 s), 3% noise, marks at dt = 0.5 ms; the constant fit without priors (the ramp
+    among its unknowns) and the history fit's release start on 2 × 8 knots, the history
+    fit itself not run (fast)."""
     t_r = 0.8
     front = tj.Profile([0.0, t_r, t_r + 0.05], [1500.0, 1500.0, 500.0])
     rear = tj.Profile([0.0, t_r, t_r + 0.05], [950.0, 950.0, 320.0])
@@ -365,9 +366,12 @@ def release_start_case():
     H.release_start = keep
     try:
         with pytest.raises(Stop):
+            # the ramp an unknown (no ramped start, which would come first: the release
+            # start runs where no ramped start is used)
             inverse.reconstruct(obs, tj.default_params(), profile=False, default_priors=False,
-                                n_starts=2, profiles={"brake_torque_front": 8,
-                                                      "brake_torque_rear": 8})  # fmt: skip
+                                n_starts=2, unknowns=("v0", "brake_torque_front",
+                                                      "brake_torque_rear", "ramp_time"),
+                                profiles={"brake_torque_front": 8, "brake_torque_rear": 8})  # fmt: skip
     finally:
         H.release_start = orig
     return t_r + 0.025, got
@@ -375,12 +379,14 @@ def release_start_case():
 
 def test_release_start_finds_the_release_and_the_speed(release_start_case):
     # the constant fit explains the dark marks as a locked stop (v0 −11% here); the release
-    # start finds the step (measured: at 0.873 s against the true midpoint 0.825 s, v0
-    # 11.69 m/s, −2.6%) with a misfit far below the constant fit's, on knots that follow it
+    # start finds the step (measured: at 0.950 s against the true midpoint 0.825 s, v0
+    # 11.31 m/s, −5.7%) with a misfit far below the constant fit's, on knots that follow
+    # it; v0 within 8% (after the release the marks bound it only weakly: with the ramp
+    # known instead of fitted the same start gave 0.873 s and −2.6%)
     t_mid, rel = release_start_case
     assert rel["used"] and rel["loss"] < 0.2 * rel["loss_constant"], rel
     assert abs(rel["release_time"] - t_mid) < 0.15, rel
-    assert abs(rel["v0"] / 12.0 - 1.0) < 0.05, rel  # (twice what is achieved: v0 is weakly bound)
+    assert abs(rel["v0"] / 12.0 - 1.0) < 0.08, rel
     assert 0.1 < rel["fraction"] < 0.6, rel  # the truth's third
     for n, t in rel["knot_times"].items():
         t = np.asarray(t)
