@@ -541,16 +541,18 @@ def release_start(hp, th_other, start_k, times, t_end, say, *, dt, x_const):
     L-BFGS on the knots does not find the release (measured on test (b) of
     tests/test_histories.py; docs/model.md §8.17). Here each brake history is a level
     held until a release time t_r [s] and a fraction f of it after (one pedal: t_r and f
-    shared by the axles; :func:`release_knots` at the knots, smoothed over a quarter of
-    the knot spacing), fitted with v0 and every other unknown by Levenberg–Marquardt
+    shared by the axles; :func:`release_knots`, a 10 ms logistic, on knots that follow the
+    release, :func:`_split_times`), fitted with v0 and every other unknown by Levenberg–Marquardt
     (:func:`twqd_jax.lm_step`) on the history fit's own rows and weights, with the
-    history fit's Jacobian chained through that map. The misfit is multimodal in t_r, so
-    a scan comes first (forward runs only, batched): t_r at :data:`RELEASE_SCAN` of the
-    braking time, the torque left at :data:`RELEASE_SCAN_FRACTIONS` of the locking torque,
-    v0 at :data:`RELEASE_SCAN_V0` of the start's, the levels the start's; LM then runs from the best candidate of each of :data:`RELEASE_LM_STARTS` bands of
-    t_r (bands scoring within :data:`RELEASE_SKIP` × the best). f = 1 is the constant
-    input, so the start is used only where the misfit falls below the constant fit's by
-    more than χ²₂(0.95)/2 (two more unknowns).
+    forward-mode Jacobian in those coordinates. The misfit is multimodal in t_r, so a scan
+    comes first (forward runs only, batched): t_r at :data:`RELEASE_SCAN` of the braking
+    time, the torque left at :data:`RELEASE_SCAN_FRACTIONS` of the locking torque, v0 at
+    :data:`RELEASE_SCAN_V0` of the start's, the levels the start's. LM then runs from the
+    best candidate of each of :data:`RELEASE_LM_STARTS` bands of t_r (bands scoring
+    within :data:`RELEASE_SKIP` × the best), then with v0 held :data:`RELEASE_WALK` above
+    and below while the misfit falls. f = 1 is the constant input, so the start is used
+    only where the misfit falls below the constant fit's by more than χ²₂(0.95)/2 (two
+    more unknowns).
 
     Args:
         hp: the :class:`HistoryProblem`.  th_other: the other unknowns' start (physical).

@@ -392,7 +392,8 @@ def test_release_start_finds_the_release_and_the_speed(release_start_case):
         t = np.asarray(t)
         assert np.all(np.diff(t) > 0) and t[0] == 0.0
         # two knots a gap apart around the release
-        assert np.any(np.isclose(np.diff(t), H.RELEASE_GAP)) and np.min(np.abs(t - rel["release_time"])) < H.RELEASE_GAP
+        assert np.any(np.isclose(np.diff(t), H.RELEASE_GAP))
+        assert np.min(np.abs(t - rel["release_time"])) < H.RELEASE_GAP
 
 
 @pytest.mark.slow
