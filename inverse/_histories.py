@@ -36,9 +36,9 @@ The sequence (each step printed through ``progress``):
    :func:`ramped_knots`), without the staged stage 1 and the locking-torque start.
    Without anti-lock, the constant fit is also redone with a pedal release
    (:func:`release_start`: a level, a release time and the fraction left, on knots that
-   follow the release; a batched scan, then Levenberg–Marquardt); where that lowers the
-   misfit by more than χ²₂(0.95)/2 (and below the ramped start's by χ²₁(0.95)/2) the fit
-   starts there instead, on its knots, without the staged stage 1 and the locking-torque
+   follow the release; a batched scan, then Levenberg–Marquardt), unless a ramped start
+   is used; where that lowers the misfit by more than χ²₂(0.95)/2 the fit starts there
+   instead, on its knots, without the staged stage 1 and the locking-torque
    start, and the result warns that v0's interval is too narrow
    (:func:`release_caution`: after a release the rolling wheels lay little rubber).
 2. Stage 1 (nuisances held at their prior means) at a strong smoothness λ = 10⁶
@@ -103,6 +103,7 @@ RELEASE_LM_STARTS = 4  # LM solves: from the scan's best in each band of release
 RELEASE_SKIP = 6.0  # LM from a band only if its best scan misfit is within this × the best
 RELEASE_WALK, RELEASE_WALK_STEPS = 0.03, 4  # v0 steps (relative) along the valley, at most
 RELEASE_GAP = 0.1  # s: the knots around a release found (two), apart
+RELEASE_WIDTH = 0.01  # s: the logistic width of the release step (release_knots)
 RELEASE_BOUNDS = (0.05, 0.98)  # release time bounds, fractions of the braking time
 RELEASE_FRACTION = (0.02, 1.0)  # bounds of the torque left after the release, of its level
 RELEASE_ITER = 30  # Levenberg–Marquardt iterations per release start, at most
@@ -478,7 +479,7 @@ def _release_map(q, arr, layout):
         if n in brakes:
             times[n] = _split_times(t_rel, arr["t_end"], k, arr["n_a"][n], jnp)
             level = _theta(q[p_o + brakes.index(n)], lo[j], hi[j])
-            th = release_knots(level, t_rel, frac, times[n], 0.1 * RELEASE_GAP)
+            th = release_knots(level, t_rel, frac, times[n], RELEASE_WIDTH)
             u = jnp.clip((th - lo[j:j + k]) / (hi[j:j + k] - lo[j:j + k]), 1e-6, 1 - 1e-6)
             parts.append(jnp.log(u) - jnp.log1p(-u))
         else:
@@ -528,11 +529,6 @@ def _release_scan(qs, n_as, arr, layout, c):
     return jax.vmap(lambda q, n: _release_rows(q, dict(arr, n_a=n), layout, c))(qs, n_as)
 
 
-def _logit(v, lo, hi, clip=1e-4):
-    u = min(max((float(v) - lo) / (hi - lo), clip), 1.0 - clip)
-    return math.log(u) - math.log1p(-u)
-
-
 def release_start(hp, th_other, start_k, times, t_end, say, *, dt, x_const):
     """The constant-input fit redone with a pedal release: a start for the histories.
 
@@ -571,6 +567,10 @@ def release_start(hp, th_other, start_k, times, t_end, say, *, dt, x_const):
     brakes = tuple(n for n in hp.hist if n in _AXLE_WHEELS)
     if not brakes:
         return None
+
+    def z(v, lo, hi):  # one solver coordinate, as the start's (z_from_theta)
+        return float(z_from_theta(v, lo, hi, clip=1e-4))
+
     th0 = np.concatenate([th_other] + [start_k[n] for n in hp.hist])
     x0 = z_from_theta(th0, hp.lo, hp.hi, clip=1e-4)
     # the release time's bounds: a gap clear of both ends of the knots' span
@@ -590,7 +590,7 @@ def release_start(hp, th_other, start_k, times, t_end, say, *, dt, x_const):
     locked = lock_level_start(hp, th_other, hp.hist, times, start_k, t_end, dt)
     level = {n: float(np.max(start_k[n])) for n in brakes}
     lock = {n: float(np.median(locked[n])) for n in brakes}
-    base = list(x0[:hp.p_o]) + [_logit(level[n], hp.lo[first[n]], hp.hi[first[n]])
+    base = list(x0[:hp.p_o]) + [z(level[n], hp.lo[first[n]], hp.hi[first[n]])
                                  for n in brakes]  # fmt: skip
     r_c = np.asarray(_residuals(jnp.asarray(x_const), hp.c)[0])
     loss_c = 0.5 * float(r_c @ r_c)
@@ -616,9 +616,9 @@ def release_start(hp, th_other, start_k, times, t_end, say, *, dt, x_const):
         for c in RELEASE_SCAN_FRACTIONS:
             f = min(max(c * lock[n0] / level[n0], RELEASE_FRACTION[0] * 1.01), 0.95)
             for g in factors:
-                q = np.array(base + [_logit(ft * t_end, t_lo, t_hi), _logit(f, *RELEASE_FRACTION)])
+                q = np.array(base + [z(ft * t_end, t_lo, t_hi), z(f, *RELEASE_FRACTION)])
                 if iv is not None:
-                    q[iv] = _logit(g * v_start, v_lo, v_hi)
+                    q[iv] = z(g * v_start, v_lo, v_hi)
                 cands.append((ft, f, g))
                 starts.append(q)
     n_as = [split(ft * t_end) for ft, _, _ in cands]
@@ -654,7 +654,7 @@ def release_start(hp, th_other, start_k, times, t_end, say, *, dt, x_const):
             for _ in range(RELEASE_WALK_STEPS):
                 qv = np.array(q, float)
                 v = float(_theta(qv[iv], v_lo, v_hi)) * (1.0 + sign * RELEASE_WALK)
-                qv[iv] = _logit(v, v_lo, v_hi)
+                qv[iv] = z(v, v_lo, v_hi)
                 qw, lw, iw = _release_lm(qv, arr_i, layout, hp.c, hold=iv)
                 walk.append((v, lw))
                 if not lw < loss:
@@ -813,7 +813,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
             if n in _AXLE_WHEELS:
                 start_k[n] = np.asarray(release_knots(
                     release_info["levels"][n], t_rel, release_info["fraction"], times[n],
-                    0.1 * RELEASE_GAP))  # fmt: skip
+                    RELEASE_WIDTH))  # fmt: skip
             else:
                 start_k[n] = th_rel[j:j + k]
             j += k
@@ -1023,7 +1023,7 @@ def release_caution(release, constant_fit) -> list:
     the speed there only weakly, and a higher v0 trades against an earlier release along a
     valley of the misfit that the Laplace interval, a local quadratic, does not follow
     (measured on test (b) of tests/test_histories.py: the interval missed the true v0 on
-    two of three noise draws; docs/model.md §8.17)."""
+    one of three noise draws, the test's own; docs/model.md §8.17)."""
     if not release or not release.get("used"):
         return []
     ci = constant_fit.get("v0", {}).get("ci95")
