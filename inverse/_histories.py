@@ -39,7 +39,7 @@ The sequence (each step printed through ``progress``):
    follow the release; a batched scan, then Levenberg–Marquardt), unless a ramped start
    is used; where that lowers the misfit by more than χ²₂(0.95)/2 the fit starts there
    instead, on its knots, without the staged stage 1 and the locking-torque
-   start, and the result warns that v0's interval is too narrow
+   start, and the result warns that v0's interval may be too narrow
    (:func:`release_caution`: after a release the rolling wheels lay little rubber).
 2. Stage 1 (nuisances held at their prior means) at a strong smoothness λ = 10⁶
    (near-straight histories), then the noise level s² and AR(1) ρ re-estimated from its
@@ -1022,15 +1022,16 @@ def release_caution(release, constant_fit) -> list:
     holds it): after the release the wheels roll and lay little rubber, so the marks bound
     the speed there only weakly, and a higher v0 trades against an earlier release along a
     valley of the misfit that the Laplace interval, a local quadratic, does not follow
-    (measured on test (b) of tests/test_histories.py: the interval missed the true v0 on
-    one of three noise draws, the test's own; docs/model.md §8.17)."""
+    (measured on test (b) of tests/test_histories.py and notebook 5: on four noise draws
+    the interval missed the true v0 once, by 0.04 m/s, and held it within 0.14 m/s of
+    its edge on two more; docs/model.md §8.17)."""
     if not release or not release.get("used"):
         return []
     ci = constant_fit.get("v0", {}).get("ci95")
     also = (f"; report the constant-input fit's v0 interval [{ci[0]:.2f}, {ci[1]:.2f}] m/s "
             f"beside it" if ci else "")  # fmt: skip
     return [f"the history fit starts from a pedal release at {release['release_time']:.2f} s: "
-            f"after it the marks bound the speed only weakly and v0's interval is too narrow"
+            f"after it the marks bound the speed only weakly and v0's interval may be too narrow"
             + also]
 
 

@@ -398,9 +398,10 @@ def test_release_start_finds_the_release_and_the_speed(release_start_case):
 
 @pytest.mark.slow
 @pytest.mark.xfail(reason="re-measured 2026-12-22 in a fresh environment (jax 0.10.2): v0 "
-                   "20.88 m/s (+4.4%); the ramped start's LM lanes end in local minima "
-                   "(misfit 151.9 at best against 128.5 on 12-21, when this passed at "
-                   "+0.35%), and every history fit stops at its iteration cap "
+                   "20.88 m/s (+4.4%), 95% [19.52, 22.29]; the ramped start is used (v0 "
+                   "20.11) and the capped fits walk along a valley flat to the data: with "
+                   "v0 held at 20.0 and 21.3 m/s the loss is 181.5 and 183.0 against the "
+                   "free end point's 183.3, so the marks do not fix v0 to 2% here "
                    "(docs/model.md §8.17)", strict=False)
 def test_pedal_applied_over_0_6_s_v0_within_2_percent():
     # measured 2026-12-21 with the ramped start (the constant fit redone with the ramp
@@ -459,7 +460,8 @@ def release_case():
 def test_release_found_and_v0_interval_flagged_as_too_narrow(release_case):
     # what is achieved (measured 2026-12-22 on noise seeds 3-5): a release is found,
     # 0.07-0.25 s from the truth (so within 0.3 s), v0 within 4% (+3.8, -2.6, +1.9%), and
-    # the result warns that v0's interval is too narrow, since it missed on seed 3
+    # the result warns that v0's interval may be too narrow (on seeds 3 and 5 the truth
+    # lay within 0.14 m/s of its lower edge; notebook 5's draw missed it by 0.04 m/s)
     t_mid, t_hat, rec = release_case
     assert rec.info["histories"]["release_start"]["used"], _say(rec)
     assert abs(t_hat - t_mid) < 0.3, (t_hat, t_mid, _say(rec))
