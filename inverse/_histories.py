@@ -31,9 +31,12 @@ The sequence (each step printed through ``progress``):
    is flat in the knot and a gradient method cannot see that a lower torque fits better.
    With the pedal ramp known (no prior on it) and a brake input among the histories,
    the constant fit is first redone with the ramp free (:func:`ramp_start`); where that
-   lowers the misfit by more than χ²₁(0.95)/2, the fit starts there instead (its v0 and
-   nuisances; each brake history that fit's ramped torque sampled at the knots,
-   :func:`ramped_knots`), without the staged stage 1 and the locking-torque start.
+   lowers the misfit by more than χ²₁(0.95)/2, the fit starts there instead (its v0,
+   and its nuisances where they have no priors; each brake history that fit's ramped
+   torque sampled at the knots, :func:`ramped_knots`), without the staged stage 1 and the
+   locking-torque start; with nuisance priors a first fit follows with the nuisances
+   held at their prior means, the readings weighted by the noise model (s² = 1, ρ = 0)
+   and λ = :data:`RAMP_STAGE_LAMBDA`.
    Without anti-lock, the constant fit is also redone with a pedal release
    (:func:`release_start`: a level, a release time and the fraction left, on knots that
    follow the release; a batched scan, then Levenberg–Marquardt), unless a ramped start
@@ -95,6 +98,7 @@ STAGED = True  # first fit with the nuisances held at their prior means (see fit
 LOCK_START = True  # brake knots start at the locking torque (lock_level_start)
 RAMP_START = True  # with the pedal ramp known: a constant fit with it free first (ramp_start)
 RAMP_STARTS = (0.1, 0.2, 0.35, 0.5, 0.7, 0.9)  # s: the ramp times that fit starts from
+RAMP_STAGE_LAMBDA = 0.01  # smoothness weight of the first fit after a ramped start (fit_histories)
 RELEASE_START = True  # a constant fit with a pedal release (a step down) first (release_start)
 RELEASE_SCAN = tuple(np.linspace(0.3, 0.95, 14))  # release times scanned (of the braking time)
 RELEASE_SCAN_FRACTIONS = (0.3, 0.6)  # torque left after the release, of the locking torque
@@ -738,7 +742,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         start_vals.update(rec0.starts[int(rec0.info["best_start"])]["final"])
         start_vals.update({pr.name: float(pr.mean) for pr in prob.priors})
     # a pedal pressed slowly with the ramp known: start from the constant fit with it free
-    ramp_info, ramped = None, False
+    ramp_info, ramped, ramped_stage = None, False, False
     if (RAMP_START and setup is not None and not bool(prob.base.anti_lock)
             and any(n in _AXLE_WHEELS for n in hist)):  # fmt: skip
         got = ramp_start(obs, params, setup, prob, rec0, data)
@@ -751,10 +755,14 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
                 f"v0 {vals_r['v0']:.2f} m/s, misfit {loss_r:.2f} against {loss_c:.2f}"
                 + ("; the histories start from it" if ramped else "; not used"))  # fmt: skip
             if ramped:
-                # its nuisances too (at their prior means they do not fit its v0), and no
-                # staged first fit (its strong smoothness would flatten the onset)
+                # its v0 and knots; not the staged first fit (its λ = 10⁶ would flatten the
+                # onset) but one at a low λ with the nuisances at their prior means and
+                # the readings weighted by the noise model (ramped_stage, below)
                 start_vals = dict(vals_r)
                 staged = False
+                ramped_stage = bool(nuis)
+                if ramped_stage:
+                    start_vals.update({pr.name: float(pr.mean) for pr in prob.priors})
     bounds_k, scales, start_k = {}, {}, {}
     for n in hist:
         if n in prob.names:
@@ -886,7 +894,24 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         f"0–{t_end:.2f} s, L-BFGS on reverse-mode gradients (the first call compiles)")
     n_fits = 0
     x = x0
-    if staged:
+    if ramped_stage:
+        # after a ramped start: the nuisances held at their prior means, the readings
+        # weighted by the noise model itself (s² = 1, ρ = 0), not by the constant fit's
+        # estimates (s² ≈ 28, ρ = 0.98 on test (a)): whitened with ρ near 1 the loss sees
+        # the residuals' change from reading to reading rather than their level, and the
+        # fits settled where the marks' level was missed (docs/model.md §8.17)
+        hold = np.array([n in nuis for n in hp.names])
+        hp.c = dict(hp.c, data=prob.with_noise(1.0, 0.0))
+        lam_stage = RAMP_STAGE_LAMBDA if smoothness is None else lam
+        x, info1 = _lbfgs(hp, x, lam_stage, max_iter, say, hold=hold)
+        n_fits += 1
+        say(f"history fit: stage 1 after the ramped start (nuisances at their prior means, "
+            f"the noise model's weights, λ = {lam_stage:g}): {info1['iterations']} "
+            f"iterations, loss {info1['loss']:.6g}")  # fmt: skip
+        noise.append(renoise(x))
+        say(f"history fit: noise level s2 = {noise[-1][0]:.3g}, AR(1) rho = {noise[-1][1]:.2f} "
+            f"from its residuals")
+    elif staged:
         hold = np.array([n in nuis for n in hp.names])
         x, info1 = _lbfgs(hp, x, lam, max_iter, say, hold=hold)
         n_fits += 1
@@ -973,7 +998,8 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         gcv_dof_start=None if dofs0 is None else dofs0.tolist(),
         gcv_optimum=None if scores1 is None else scores1.tolist(),
         knot_times_end_s=t_end, optimizer="optax.lbfgs (zoom line search)",
-        staged=staged, lock_level_start=bool(lock_start), ramp_start=ramp_info,
+        staged=staged, ramped_stage=bool(ramped_stage), lock_level_start=bool(lock_start),
+        ramp_start=ramp_info,
         release_start=release_info,
         noise_s2=hp.noise()[0], noise_rho=hp.noise()[1], noise_history=[list(v) for v in noise],
         iterations=opt_info["iterations"], converged=opt_info["converged"],

@@ -397,13 +397,12 @@ def test_release_start_finds_the_release_and_the_speed(release_start_case):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="re-measured 2026-12-22 in a fresh environment (jax 0.10.2): v0 "
-                   "20.88 m/s (+4.4%), 95% [19.52, 22.29]; the ramped start is used (v0 "
-                   "20.11) and the capped fits walk along a valley flat to the data: with "
-                   "v0 held at 20.0 and 21.3 m/s the loss is 181.5 and 183.0 against the "
-                   "free end point's 183.3, so the marks do not fix v0 to 2% here "
-                   "(docs/model.md §8.17)", strict=False)
 def test_pedal_applied_over_0_6_s_v0_within_2_percent():
+    # measured 2026-12-22 with the first fit after the ramped start weighted by the noise
+    # model (docs/model.md §8.17): v0 20.27 (+1.34%), 95% [19.47, 21.08], the readings'
+    # residual variance 0.21 of the noise model's; on the noise seeds 4 and 5 -1.21% and
+    # -0.87%, intervals covering. Weighted by the constant fit's estimates (s² 28, ρ 0.98)
+    # the same start gave +4.4% in this environment, the fits ending at s² 22, ρ 0.98
     # measured 2026-12-21 with the ramped start (the constant fit redone with the ramp
     # free, docs/model.md §8.17): v0 20.07 (+0.35%), 95% [18.76, 21.44]; on the noise
     # seeds 4 and 5 +0.44% and -3.8% (both covered). The earlier start gave +7.08% here
@@ -423,6 +422,10 @@ def test_pedal_applied_over_0_6_s_v0_within_2_percent():
     rec = inverse.reconstruct(obs, tj.default_params(), known={"ramp_time": 0.0},
                               profiles={"brake_torque_front": 8, "brake_torque_rear": 8})  # fmt: skip
     assert abs(rec.values["v0"] / 20.0 - 1.0) < 0.02, _say(rec)
+    h = rec.info["histories"]
+    assert h["ramp_start"]["used"] and h["ramped_stage"], _say(rec)
+    lo, hi = rec.ci95[rec.unknowns.index("v0")]
+    assert lo <= 20.0 <= hi, (lo, hi)
 
 
 @pytest.fixture(scope="module")
