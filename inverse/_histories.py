@@ -78,7 +78,7 @@ import optax
 
 import twqd_jax as tj
 
-from ._diagnostics import ar1_estimate, significant_rho
+from ._diagnostics import ar1_estimate, misfit, significant_rho
 from ._loss import simulate_marks, weighted_residuals, whiten
 from ._problem import DEFAULT_BOUNDS, Problem, _assemble, sigmoid_np, z_from_theta
 from ._profile import CHI2_95
@@ -173,7 +173,7 @@ def _theta(x, lo, hi):
 @jax.jit
 def _residuals(x, c):
     """All residual rows at solver coordinates x: the readings (M, padded), the priors,
-    the impact-speed row; and (k, f, r0) diagnostics. ``c`` holds the arrays and the
+    the impact-speed row; and (k, f, r0, path_end [m]) diagnostics. ``c`` holds the arrays and the
     static layout (:class:`HistoryProblem`)."""
     d, st = c["data"], c["static"]
     other, hist, sizes, n_steps, impact, prior_idx = st.value
@@ -198,7 +198,7 @@ def _residuals(x, c):
     t_th = jnp.where(d["prior_log"], jnp.log(jnp.maximum(thp, 1e-300)), thp)
     r_prior = (t_th - d["prior_center"]) / d["prior_scale"]
     r_imp = d["w_imp"] * (info["speed_end"] - d["imp_mean"]) / d["imp_sd"]
-    return jnp.concatenate([r, r_prior, r_imp[None]]), (k, f, r0)
+    return jnp.concatenate([r, r_prior, r_imp[None]]), (k, f, r0, info["path_end"])
 
 
 def _loss(x, lam, c):
@@ -870,11 +870,10 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         j = int(np.nanargmin(scores)) if np.any(np.isfinite(scores)) else len(LAMBDA_GRID) // 2
         return float(LAMBDA_GRID[j]), scores, np.array(dofs)
 
-    def renoise(x):
-        """Re-estimate the readings' noise level s² and AR(1) ρ from the residuals at x
-        (the constant fit's, which this fit starts with, are inflated wherever a
-        constant input could not explain the marks) and weight the data with them."""
-        _, (_, _, r0) = _residuals(jnp.asarray(x), hp.c)
+    def noise_at(x):
+        """(s², ρ, whitened residuals e, dof) of the readings at x, as the constant fit
+        estimates them (``inverse._reconstruct._noise``), and (f, path_end [m])."""
+        _, (_, f, r0, path_end) = _residuals(jnp.asarray(x), hp.c)
         r0 = np.asarray(r0)[:m]
         prev = np.asarray(prob.data["prev"])[:m]
         has_prev = np.asarray(prob.data["has_prev"])[:m]
@@ -882,6 +881,13 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         e = np.asarray(whiten(r0, prev, has_prev, rho))
         dof = max(m - p - (1 if prob.relative else 0), 1)
         s2 = 1.0 if prob.obs.sigma is not None else max(float(e @ e) / dof, 1e-300)
+        return s2, rho, e, dof, (np.asarray(f)[:m], np.asarray(path_end))
+
+    def renoise(x):
+        """Re-estimate the readings' noise level s² and AR(1) ρ from the residuals at x
+        (the constant fit's, which this fit starts with, are inflated wherever a
+        constant input could not explain the marks) and weight the data with them."""
+        s2, rho = noise_at(x)[:2]
         hp.c = dict(hp.c, data=prob.with_noise(s2, rho))
         return s2, rho
 
@@ -991,7 +997,12 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
                         determined=[bool(s_ > 0.5) for s_ in share[c:c + k]],
                         ci95=ci[c:c + k].tolist())  # fmt: skip
         c += k
-    k_scale, f, r0 = aux
+    k_scale, f, r0, _ = aux
+    # does the history fit explain the marks? the constant fit's verdict (module
+    # _diagnostics) on its own residuals: the constant fit's verdict does not carry over
+    s2_f, rho_f, e_f, dof_f, (f_f, path_end) = noise_at(x)
+    verdict = misfit(prob, e_f, f_f, path_end, s2=s2_f, rho=rho_f,
+                     use_sigma=prob.obs.sigma is not None, dof=dof_f)  # fmt: skip
     info = dict(
         smoothness=lam, smoothness_choice=how, lambda_grid=list(LAMBDA_GRID),
         gcv_start=None if scores0 is None else scores0.tolist(),
@@ -1006,6 +1017,8 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         loss=opt_info["loss"], fits=n_fits, data_loss=0.5 * float(rd @ rd),
         setup_time_s=t_setup, fit_time_s=t_fit, wall_time_s=time.perf_counter() - t0,
         profiles_identifiability=ident,
+        misfit={k_: v for k_, v in verdict.items() if k_ not in ("warnings", "notes")},
+        misfit_warnings=list(verdict["warnings"]),
         constant_fit={n: dict(value=float(rec0.values[n]),
                               std=float(rec0.std[rec0.unknowns.index(n)]),
                               ci95=[float(a) for a in rec0.ci95[rec0.unknowns.index(n)]])
@@ -1107,7 +1120,12 @@ def merge(rec0, fit) -> object:
         f"profiles"
     )  # fmt: skip
     info["notes"] = notes
-    warnings = list(info.get("warnings", []))
+    # the constant fit's warnings are about that fit (reported beside): labelled so; the
+    # verdict on the marks is the history fit's own
+    hinfo["constant_fit_misfit"] = info.get("misfit")
+    info["misfit"] = hinfo["misfit"]
+    warnings = [f"constant-input fit: {w}" for w in info.get("warnings", [])]
+    warnings += hinfo["misfit_warnings"]
     if not hinfo["converged"]:
         warnings.append("the history fit did not meet its convergence test")
     warnings += disagreement(values, hinfo["constant_fit"])

@@ -215,6 +215,27 @@ def test_constant_torques_history_v0_within_the_lm_interval(constant_case):
     assert not any("too narrow" in w for w in rec.warnings)
 
 
+def test_history_result_judges_the_marks_by_its_own_residuals(constant_case):
+    # the misfit verdict (s², ρ, runs test) of a history reconstruction is the history
+    # fit's, at its own noise estimate; the constant fit's warnings are kept, labelled
+    truth, rec0, rec = constant_case
+    h = rec.info["histories"]
+    assert rec.info["misfit"]["s2"] == pytest.approx(h["noise_s2"], rel=1e-9)
+    assert rec.info["misfit"]["rho"] == h["noise_rho"]
+    assert h["constant_fit_misfit"]["s2"] == pytest.approx(rec0.info["misfit"]["s2"], rel=1e-9)
+    labelled = [w for w in rec.warnings if w.startswith("constant-input fit: ")]
+    assert labelled == ["constant-input fit: " + w for w in rec0.warnings]
+    # constant torques, 3% noise against the noise model's 5%: the knots explain the
+    # intensity (variance below the noise model's, no structure: runs z above −3); the
+    # readings end at 14 m, before the stop, which both fits report (measured: s² 0.276
+    # against the constant fit's 0.263, runs z 1.01)
+    mf = rec.info["misfit"]
+    assert mf["s2"] < 1.0 and mf["runs_z"] > -3.0 and mf["rho"] < 0.5, mf
+    assert "the marks end before the fitted stop" in mf["reason"]
+    assert "the marks end before the fitted stop" in h["constant_fit_misfit"]["reason"]
+    assert sum("the marks end before the fitted stop" in w for w in rec.warnings) == 2
+
+
 def test_profiles_shapes_identifiability_and_json(constant_case, tmp_path):
     _, rec0, rec = constant_case
     assert rec0.profiles == {} and rec0.profiles_std == {}
