@@ -173,8 +173,8 @@ def _theta(x, lo, hi):
 @jax.jit
 def _residuals(x, c):
     """All residual rows at solver coordinates x: the readings (M, padded), the priors,
-    the impact-speed row; and (k, f, r0, path_end [m]) diagnostics. ``c`` holds the arrays and the
-    static layout (:class:`HistoryProblem`)."""
+    the impact-speed row; and (k, f, r0, path_end [m]) diagnostics. ``c`` holds the
+    arrays and the static layout (:class:`HistoryProblem`)."""
     d, st = c["data"], c["static"]
     other, hist, sizes, n_steps, impact, prior_idx = st.value
     th = _theta(x, c["lo"], c["hi"])
@@ -900,28 +900,22 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         f"0–{t_end:.2f} s, L-BFGS on reverse-mode gradients (the first call compiles)")
     n_fits = 0
     x = x0
-    if ramped_stage:
-        # after a ramped start: the nuisances held at their prior means, the readings
-        # weighted by the noise model itself (s² = 1, ρ = 0), not by the constant fit's
-        # estimates (s² ≈ 28, ρ = 0.98 on test (a)): whitened with ρ near 1 the loss sees
-        # the residuals' change from reading to reading rather than their level, and the
-        # fits settled where the marks' level was missed (docs/model.md §8.17)
+    if staged or ramped_stage:
+        # stage 1, the nuisances held at their prior means; after a ramped start at a low
+        # λ and with the readings weighted by the noise model itself (s² = 1, ρ = 0), not
+        # by the constant fit's estimates (s² ≈ 28, ρ = 0.98 on test (a)): whitened with ρ
+        # near 1 the loss sees the residuals' change from reading to reading rather than
+        # their level, and the fits settled where the marks' level was missed
+        # (docs/model.md §8.17)
+        lam_stage, how_stage = lam, ""
+        if ramped_stage:
+            hp.c = dict(hp.c, data=prob.with_noise(1.0, 0.0))
+            lam_stage = RAMP_STAGE_LAMBDA if smoothness is None else lam
+            how_stage = f" after the ramped start, the noise model's weights, λ = {lam_stage:g}"
         hold = np.array([n in nuis for n in hp.names])
-        hp.c = dict(hp.c, data=prob.with_noise(1.0, 0.0))
-        lam_stage = RAMP_STAGE_LAMBDA if smoothness is None else lam
         x, info1 = _lbfgs(hp, x, lam_stage, max_iter, say, hold=hold)
         n_fits += 1
-        say(f"history fit: stage 1 after the ramped start (nuisances at their prior means, "
-            f"the noise model's weights, λ = {lam_stage:g}): {info1['iterations']} "
-            f"iterations, loss {info1['loss']:.6g}")  # fmt: skip
-        noise.append(renoise(x))
-        say(f"history fit: noise level s2 = {noise[-1][0]:.3g}, AR(1) rho = {noise[-1][1]:.2f} "
-            f"from its residuals")
-    elif staged:
-        hold = np.array([n in nuis for n in hp.names])
-        x, info1 = _lbfgs(hp, x, lam, max_iter, say, hold=hold)
-        n_fits += 1
-        say(f"history fit: stage 1 (nuisances at their prior means): "
+        say(f"history fit: stage 1 (nuisances at their prior means{how_stage}): "
             f"{info1['iterations']} iterations, loss {info1['loss']:.6g}")
         noise.append(renoise(x))
         say(f"history fit: noise level s2 = {noise[-1][0]:.3g}, AR(1) rho = {noise[-1][1]:.2f} "
@@ -998,8 +992,8 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
                         ci95=ci[c:c + k].tolist())  # fmt: skip
         c += k
     k_scale, f, r0, _ = aux
-    # does the history fit explain the marks? the constant fit's verdict (module
-    # _diagnostics) on its own residuals: the constant fit's verdict does not carry over
+    # does the history fit explain the marks? the constant fit's test
+    # (_diagnostics.misfit) on the history fit's own residuals at its last noise estimate
     s2_f, rho_f, e_f, dof_f, (f_f, path_end) = noise_at(x)
     verdict = misfit(prob, e_f, f_f, path_end, s2=s2_f, rho=rho_f,
                      use_sigma=prob.obs.sigma is not None, dof=dof_f)  # fmt: skip
