@@ -417,6 +417,13 @@ def test_release_start_finds_the_release_and_the_speed(release_start_case):
         assert np.min(np.abs(t - rel["release_time"])) < H.RELEASE_GAP
 
 
+def _pedal():
+    """(a)'s manoeuvre: the torques rise linearly over 0.6 s from 20 m/s (no onset ramp)."""
+    press_f = tj.Profile([0.0, 0.6], [0.0, 1400.0])
+    press_r = tj.Profile([0.0, 0.6], [0.0, 900.0])
+    return tj.Maneuver(20.0, 0.0, press_f, press_r, ramp_time=0.0)
+
+
 @pytest.mark.slow
 def test_pedal_applied_over_0_6_s_v0_within_2_percent():
     # measured 2026-12-22 with the first fit after the ramped start weighted by the noise
@@ -435,9 +442,7 @@ def test_pedal_applied_over_0_6_s_v0_within_2_percent():
     # against 21.12 [20.14, 22.13] — the capped fits move with rounding
     # (a): the torques rise linearly over 0.6 s (a shape the knots, spread over the whole
     # stop, represent only approximately); v0 within 2% (the issue's tolerance)
-    press_f = tj.Profile([0.0, 0.6], [0.0, 1400.0])
-    press_r = tj.Profile([0.0, 0.6], [0.0, 900.0])
-    truth = tj.Maneuver(20.0, 0.0, press_f, press_r, ramp_time=0.0)
+    truth = _pedal()
     _, reach = _stop_time(truth)
     obs = _marks(truth, reach + 2.0)
     rec = inverse.reconstruct(obs, tj.default_params(), known={"ramp_time": 0.0},
@@ -449,28 +454,34 @@ def test_pedal_applied_over_0_6_s_v0_within_2_percent():
     assert lo <= 20.0 <= hi, (lo, hi)
 
 
-@pytest.fixture(scope="module")
-def release_case():
-    """(b): locked braking, then the torques drop to a third (the wheels roll again) 1 s
-    before the marks end; the reconstruction on 2 × 8 knots with the default priors:
-    (release midpoint [s], the history fit's release time [s], the reconstruction)."""
+def _released(t):
+    """(b)'s manoeuvre: locked braking from 18 m/s, the torques down to a third at t [s]."""
+    f = tj.Profile([0.0, t, t + 0.05], [1500.0, 1500.0, 500.0])
+    r = tj.Profile([0.0, t, t + 0.05], [950.0, 950.0, 320.0])
+    return tj.Maneuver(18.0, 0.0, f, r, ramp_time=0.15)
 
-    def released(t):
-        f = tj.Profile([0.0, t, t + 0.05], [1500.0, 1500.0, 500.0])
-        r = tj.Profile([0.0, t, t + 0.05], [950.0, 950.0, 320.0])
-        return tj.Maneuver(18.0, 0.0, f, r, ramp_time=0.15)
 
-    # place the release 1 s before the stop by bisection on stop(t) − t = 1 s (a release
-    # after the locked stop, at 2.54 s, never happens; earlier ones roll longer)
+def _release_truth():
+    """(b)'s truth, its release 1 s before the stop: (release time [s], manoeuvre, longest
+    wheel path [m])."""
+    # by bisection on stop(t) − t = 1 s (a release after the locked stop, at 2.54 s,
+    # never happens; earlier ones roll longer)
     lo, hi = 1.0, 2.5
     for _ in range(12):
         t_rel = 0.5 * (lo + hi)
-        lo, hi = (t_rel, hi) if _stop_time(released(t_rel))[0] - t_rel > 1.0 else (lo, t_rel)
-    truth = released(t_rel)
+        lo, hi = (t_rel, hi) if _stop_time(_released(t_rel))[0] - t_rel > 1.0 else (lo, t_rel)
+    truth = _released(t_rel)
     t_stop, reach = _stop_time(truth)
     assert abs(t_stop - t_rel - 1.0) < 0.01
+    return t_rel, truth, reach
+
+
+def _release_fit(priors=None):
+    """(b) reconstructed on 2 × 8 knots (the default priors, updated by ``priors``):
+    (release midpoint [s], the history fit's release time [s], the reconstruction)."""
+    t_rel, truth, reach = _release_truth()
     obs = _marks(truth, reach + 2.0)
-    rec = inverse.reconstruct(obs, tj.default_params(),
+    rec = inverse.reconstruct(obs, tj.default_params(), priors=priors,
                               profiles={"brake_torque_front": 8, "brake_torque_rear": 8})  # fmt: skip
     # the release: where the recovered front history crosses the midpoint of its levels
     prof = rec.profiles["brake_torque_front"]
@@ -478,6 +489,13 @@ def release_case():
     below = np.nonzero(np.interp(tt, prof.times, prof.values) < 0.5 * (1500.0 + 500.0))[0]
     t_hat = float(tt[below[0]]) if below.size else float("nan")
     return t_rel + 0.025, t_hat, rec
+
+
+@pytest.fixture(scope="module")
+def release_case():
+    """(b): locked braking, then the torques drop to a third (the wheels roll again) 1 s
+    before the marks end; the default priors."""
+    return _release_fit()
 
 
 @pytest.mark.slow
@@ -494,17 +512,99 @@ def test_release_found_and_v0_interval_flagged_as_too_narrow(release_case):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured 2026-12-22 with the release start (release at 2.075 s, "
-                   "midpoint 2.10 s, stop 3.075 s): the release found at 1.85 s (-0.25 s) and "
-                   "v0 18.68 m/s (+3.8%), 95% [17.86, 19.53]; on noise seeds 4 and 5 +0.07 s, "
-                   "-2.6% and -0.15 s, +1.9%. After the release the rolling wheels lay little "
-                   "rubber, so the marks bound v0 only weakly (docs/model.md §8.17)",
+@pytest.mark.xfail(reason="an information limit, measured 2026-12-22: with the default priors "
+                   "(friction 10%) the Laplace sd of v0 at the truth itself is 2.7% "
+                   "(test_the_marks_fix_v0_to_2_percent_only_with_the_friction_measured), so "
+                   "v0 within 2% is about an even chance for any fit; on noise seeds 3-5 the "
+                   "release start gave -0.25/+0.07/-0.15 s and +3.8/-2.6/+1.9%. With the "
+                   "friction measured to 3% both targets are met on two of three draws (the "
+                   "test after this one; docs/model.md §8.17)",
                    strict=False)
 def test_release_time_within_0_15_s_and_v0_within_2_percent(release_case):
     # (b), the issue's targets: the release within 0.15 s, v0 within 2%
     t_mid, t_hat, rec = release_case
     assert abs(t_hat - t_mid) < 0.15, (t_hat, t_mid, _say(rec))
     assert abs(rec.values["v0"] / 18.0 - 1.0) < 0.02, _say(rec)
+
+
+@pytest.mark.slow
+def test_release_case_with_the_friction_measured_meets_both_targets():
+    # (b) with the road's friction measured to 3%, as a reconstruction engineer measures
+    # it (a drag-sled reading with its error: 1.033 drawn from N(1, 0.03)): the release
+    # within 0.15 s and v0 within 2%, the interval covering, on the test's noise draw.
+    # Not on every draw: measured 2026-12-22 on noise seeds 3/4/5 (readings
+    # 1.033/1.017/0.998, from default_rng(100 + seed)), the release +0.09/+0.10/-0.18 s
+    # and v0 -0.18/-1.35/+4.32%; on seed 5 the interval [18.53, 19.03] misses the truth,
+    # the friction scale ending at 1.069, 2.3 sd above its reading (docs/model.md §8.17)
+    mu_read = 1.0 + 0.03 * float(np.random.default_rng(103).normal())
+    t_mid, t_hat, rec = _release_fit(priors={"mu_scale": (mu_read, 0.03)})
+    assert abs(t_hat - t_mid) < 0.15, (t_hat, t_mid, _say(rec))
+    assert abs(rec.values["v0"] / 18.0 - 1.0) < 0.02, _say(rec)
+    lo, hi = rec.ci95[rec.unknowns.index("v0")]
+    assert lo <= 18.0 <= hi, (lo, hi)
+
+
+def _sd_v0_at_truth(truth, obs, knots, *, known=None, priors=None, lam=0.01):
+    """The Laplace standard deviation of v0 at the truth itself, relative to v0, and the
+    readings' noise level s² there: the precision the marks and the priors allow a fit
+    on 2 brake histories on ``knots`` [s] that represent the truth's exactly (v0, the
+    knots and the nuisances free, the smoothness prior at λ)."""
+    p = tj.default_params()
+    prob = inverse.Problem(obs, p, known=known, priors=priors, duration=6.0)
+    profiles = {"brake_torque_front": len(knots), "brake_torque_rear": len(knots)}
+    bounds = {n: tuple(map(float, prob.bounds[prob.names.index(n)])) for n in profiles}
+    hp = H.HistoryProblem(prob, prob.with_noise(1.0, 0.0), profiles,
+                          {n: np.asarray(knots, float) for n in profiles}, bounds,
+                          {n: b[1] - b[0] for n, b in bounds.items()})  # fmt: skip
+    # the truth's nuisances are the default parameters' (every prior's centre here)
+    means = {pr.name: pr.mean for pr in prob.priors}
+    th = [float(getattr(truth, n)) if n in ("v0", "ramp_time") else means[n] for n in hp.other]
+    th = np.concatenate([th] + [np.interp(knots, getattr(truth, n).times, getattr(truth, n).values)
+                                for n in profiles])  # fmt: skip
+    x = z_from_theta(th, hp.lo, hp.hi, clip=1e-9)
+    J, r, _ = H._jacobian(hp, x)  # rows: readings (padded to M), priors, impact; in z
+    m, M = prob.m, int(prob.data["y"].shape[0])
+    s2 = float(np.mean(r[:m] ** 2))  # the noise model's residual variance at the truth
+    sig = 1.0 / (1.0 + np.exp(-x))
+    dth = (hp.hi - hp.lo) * sig * (1.0 - sig)  # dθ/dz
+    P = np.zeros((x.size, x.size))
+    P[hp.p_o:, hp.p_o:] = hp.D.T @ hp.D
+    A = J[:m].T @ J[:m] / s2 + J[M:].T @ J[M:] + lam * dth[:, None] * P * dth[None, :]
+    C = dth[:, None] * np.linalg.pinv(A, rcond=1e-12) * dth[None, :]
+    iv = hp.other.index("v0")
+    return float(np.sqrt(C[iv, iv]) / th[iv]), s2
+
+
+@pytest.mark.slow
+def test_the_marks_fix_v0_to_2_percent_only_with_the_friction_measured():
+    # The precision of (a) and (b) at the truth: the Laplace sd of v0 with the truth's
+    # histories on knots that represent them exactly, at the λ the fits choose (0.01).
+    # With the default priors (friction 10%) it is 2% or more, so "v0 within 2%" is a
+    # two-in-three chance on (a) and about even on (b) for any fit, not a property of
+    # the optimiser: v0 ∝ √μ at a given mark length, and the marks hardly tell μ from v0
+    # (their correlation 0.97-0.98 in the posterior). With the road's friction measured
+    # to 3% (a drag-sled or skid test: `priors={"mu_scale": ...}` or `"drag_factor"`)
+    # it is about halved. Measured 2026-12-22 (the values are fixed by the noise seed;
+    # the bounds leave room for rounding-level changes of the engine): (a) 2.04%, with
+    # the friction measured 1.23%; (b) 2.66%, 1.26%; s² 0.18 and 0.21 (docs/model.md
+    # §8.17).
+    t_rel, truth_b, reach_b = _release_truth()
+    obs_b = _marks(truth_b, reach_b + 2.0)
+    knots_b = [0.0, 0.52, 1.04, 1.56, t_rel, t_rel + 0.05, 2.6, 3.1]
+    truth_a = _pedal()
+    obs_a = _marks(truth_a, _stop_time(truth_a)[1] + 2.0)
+    knots_a = [0.0, 0.3, 0.6, 1.2, 1.8, 2.4, 3.0, 3.6]
+    got = {}
+    for case, truth, obs, knots, known in (("a", truth_a, obs_a, knots_a, {"ramp_time": 0.0}),
+                                           ("b", truth_b, obs_b, knots_b, None)):  # fmt: skip
+        sd, s2 = _sd_v0_at_truth(truth, obs, knots, known=known)
+        sd_mu, _ = _sd_v0_at_truth(truth, obs, knots, known=known,
+                                   priors={"mu_scale": (1.0, 0.03)})  # fmt: skip
+        got[case] = (sd, sd_mu, s2)
+    for case, (sd, sd_mu, s2) in got.items():
+        assert 0.1 < s2 < 0.4, got  # 3% noise against the model's 5%: (3/5)² less the floor
+        assert sd > 0.019, got  # within 2% then a 70% chance at most (|z| < 1.05)
+        assert sd_mu < 0.015, got  # within 2% at 1.3 sd or more
 
 
 @pytest.mark.slow
