@@ -535,7 +535,8 @@ def test_release_case_with_the_friction_measured_meets_both_targets():
     # Not on every draw: measured 2026-12-22 on noise seeds 3/4/5 (readings
     # 1.033/1.017/0.998, from default_rng(100 + seed)), the release +0.09/+0.10/-0.18 s
     # and v0 -0.18/-1.35/+4.32%; on seed 5 the interval [18.53, 19.03] misses the truth,
-    # the friction scale ending at 1.069, 2.3 sd above its reading (docs/model.md §8.17)
+    # the friction scale ending at 1.069, 2.3 sd above its reading, in a wrong basin (the
+    # truth's data misfit 69.4 against the end point's 110.0; docs/model.md §8.17)
     mu_read = 1.0 + 0.03 * float(np.random.default_rng(103).normal())
     t_mid, t_hat, rec = _release_fit(priors={"mu_scale": (mu_read, 0.03)})
     assert abs(t_hat - t_mid) < 0.15, (t_hat, t_mid, _say(rec))
