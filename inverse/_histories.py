@@ -39,8 +39,9 @@ The sequence (each step printed through ``progress``):
    and λ = :data:`RAMP_STAGE_LAMBDA`.
    Without anti-lock, the constant fit is also redone with a pedal release
    (:func:`release_start`: a level, a release time and the fraction left, on knots that
-   follow the release; a batched scan, then Levenberg–Marquardt), unless a ramped start
-   is used; where that lowers the misfit by more than χ²₂(0.95)/2 the fit starts there
+   follow the release; a batched scan, then Levenberg–Marquardt, the readings weighted
+   by the noise model as in the ramped start's first fit), unless a ramped start is
+   used; where that lowers the misfit by more than χ²₂(0.95)/2 the fit starts there
    instead, on its knots, without the staged stage 1 and the locking-torque
    start, and the result warns that v0's interval may be too narrow
    (:func:`release_caution`: after a release the rolling wheels lay little rubber).
@@ -543,8 +544,9 @@ def release_start(hp, th_other, start_k, times, t_end, say, *, dt, x_const):
     held until a release time t_r [s] and a fraction f of it after (one pedal: t_r and f
     shared by the axles; :func:`release_knots`, a 10 ms logistic, on knots that follow the
     release, :func:`_split_times`), fitted with v0 and every other unknown by Levenberg–Marquardt
-    (:func:`twqd_jax.lm_step`) on the history fit's own rows and weights, with the
-    forward-mode Jacobian in those coordinates. The misfit is multimodal in t_r, so a scan
+    (:func:`twqd_jax.lm_step`) on the history fit's own rows, weighted as ``hp`` is (the
+    caller, :func:`fit_histories`, weights the readings by the noise model itself), with
+    the forward-mode Jacobian in those coordinates. The misfit is multimodal in t_r, so a scan
     comes first (forward runs only, batched): t_r at :data:`RELEASE_SCAN` of the braking
     time, the torque left at :data:`RELEASE_SCAN_FRACTIONS` of the locking torque, v0 at
     :data:`RELEASE_SCAN_V0` of the start's, the levels the start's. LM then runs from the
@@ -792,8 +794,16 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
                  for n in hist}  # fmt: skip
         th_c = np.concatenate([np.array([rec0.values.get(n, start_vals[n]) for n in hp.other],
                                         float)] + [np.full(profiles[n], const[n]) for n in hist])  # fmt: skip
+        # weighted by the noise model itself (s² = 1, ρ = 0), as the ramped start's first
+        # fit, not by the constant fit's estimates, which are inflated where a constant
+        # input misfits (measured on test (b) with the friction measured to 3%, noise
+        # seed 5: at the constant fit's s² 3.4, ρ 0.22 the release start chose 1.87 s,
+        # v0 +1.7%, and the history fit ended at +4.3% in a wrong basin; at the noise
+        # model's 2.20 s, v0 −1.2%)
+        hp.c = dict(hp.c, data=prob.with_noise(1.0, 0.0))
         got = release_start(hp, th_other, start_k, times, t_end, say, dt=dt,
                             x_const=z_from_theta(th_c, hp.lo, hp.hi, clip=1e-4))  # fmt: skip
+        hp.c = dict(hp.c, data=data)
         if got is not None:
             x_rel, release_info = got
             released = release_info["used"]
