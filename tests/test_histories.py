@@ -515,10 +515,10 @@ def test_release_found_and_v0_interval_flagged_as_too_narrow(release_case):
 @pytest.mark.xfail(reason="an information limit, measured 2026-12-22: with the default priors "
                    "(friction 10%) the Laplace sd of v0 at the truth itself is 2.7% "
                    "(test_the_marks_fix_v0_to_2_percent_only_with_the_friction_measured), so "
-                   "v0 within 2% is about an even chance for any fit; on noise seeds 3-5 the "
-                   "release start gave -0.25/+0.07/-0.15 s and +3.8/-2.6/+1.9%. With the "
-                   "friction measured to 3% both targets are met on two of three draws (the "
-                   "test after this one; docs/model.md §8.17)",
+                   "v0 within 2% is about an even chance for any fit; on noise seeds 3 and 5 "
+                   "the release -0.005 and -0.10 s, v0 +3.29% and +5.96% (the friction scale "
+                   "at 1.08 and 1.13). With the friction measured to 3% both targets are met "
+                   "(the test after this one; docs/model.md §8.17)",
                    strict=False)
 def test_release_time_within_0_15_s_and_v0_within_2_percent(release_case):
     # (b), the targets: the release within 0.15 s, v0 within 2%
@@ -532,11 +532,12 @@ def test_release_case_with_the_friction_measured_meets_both_targets():
     # (b) with the road's friction measured to 3%, as a reconstruction engineer measures
     # it (a drag-sled reading with its error: 1.033 drawn from N(1, 0.03)): the release
     # within 0.15 s and v0 within 2%, the interval covering, on the test's noise draw.
-    # Not on every draw: measured 2026-12-22 on noise seeds 3/4/5 (readings
-    # 1.033/1.017/0.998, from default_rng(100 + seed)), the release +0.09/+0.10/-0.18 s
-    # and v0 -0.18/-1.35/+4.32%; on seed 5 the interval [18.53, 19.03] misses the truth,
-    # the friction scale ending at 1.069, 2.3 sd above its reading, in a wrong basin (the
-    # truth's data misfit 69.4 against the end point's 110.0; docs/model.md §8.17)
+    # Measured 2026-12-22 on noise seeds 3/4/5 (readings 1.033/1.017/0.998, from
+    # default_rng(100 + seed)): with the release start weighted by the constant fit's
+    # noise estimates the release +0.09/+0.10/-0.18 s and v0 -0.18/-1.35/+4.32%, seed 5
+    # in a wrong basin (its interval missing; the truth's data misfit 69.4 against the end
+    # point's 110.0); weighted by the noise model, seed 5 +0.11 s and -1.83% [17.11,
+    # 18.24], seed 4 +0.09 s and -1.11% [17.26, 18.35] (docs/model.md §8.17)
     mu_read = 1.0 + 0.03 * float(np.random.default_rng(103).normal())
     t_mid, t_hat, rec = _release_fit(priors={"mu_scale": (mu_read, 0.03)})
     assert abs(t_hat - t_mid) < 0.15, (t_hat, t_mid, _say(rec))
