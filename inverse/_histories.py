@@ -738,6 +738,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
     # prior means (its stage A), where they have not yet bent to absorb what a constant
     # input cannot explain; the knots and the caller's unknowns are fitted there first
     nuis = [pr.name for pr in prob.priors]
+    noise_model = prob.with_noise(1.0, 0.0)  # the readings weighted by the noise model itself
     staged = STAGED and bool(nuis) and bool(rec0.info.get("stage_b")) and bool(rec0.starts)
     start_vals = dict(rec0.values)
     if staged:
@@ -800,7 +801,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         # seed 5: at the constant fit's s² 3.4, ρ 0.22 the release start chose 1.87 s,
         # v0 +1.7%, and the history fit ended at +4.3% in a wrong basin; at the noise
         # model's 2.20 s, v0 −1.2%)
-        hp.c = dict(hp.c, data=prob.with_noise(1.0, 0.0))
+        hp.c = dict(hp.c, data=noise_model)
         got = release_start(hp, th_other, start_k, times, t_end, say, dt=dt,
                             x_const=z_from_theta(th_c, hp.lo, hp.hi, clip=1e-4))  # fmt: skip
         hp.c = dict(hp.c, data=data)
@@ -919,7 +920,7 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
         # (docs/model.md §8.17)
         lam_stage, how_stage = lam, ""
         if ramped_stage:
-            hp.c = dict(hp.c, data=prob.with_noise(1.0, 0.0))
+            hp.c = dict(hp.c, data=noise_model)
             lam_stage = RAMP_STAGE_LAMBDA if smoothness is None else lam
             how_stage = f" after the ramped start, the noise model's weights, λ = {lam_stage:g}"
         hold = np.array([n in nuis for n in hp.names])

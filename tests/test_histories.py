@@ -17,7 +17,7 @@ import inverse
 import twqd_jax as tj
 import inverse._histories as H
 from inverse._histories import check_profiles, second_difference, smoothness_rows
-from inverse._problem import z_from_theta
+from inverse._problem import sigmoid_np, z_from_theta
 
 jax.config.update("jax_enable_x64", True)
 
@@ -567,7 +567,7 @@ def _sd_v0_at_truth(truth, obs, knots, *, known=None, priors=None, lam=0.01):
     J, r, _ = H._jacobian(hp, x)  # rows: readings (padded to M), priors, impact; in z
     m, M = prob.m, int(prob.data["y"].shape[0])
     s2 = float(np.mean(r[:m] ** 2))  # the noise model's residual variance at the truth
-    sig = 1.0 / (1.0 + np.exp(-x))
+    sig = sigmoid_np(x)
     dth = (hp.hi - hp.lo) * sig * (1.0 - sig)  # dθ/dz
     P = np.zeros((x.size, x.size))
     P[hp.p_o:, hp.p_o:] = hp.D.T @ hp.D
