@@ -285,7 +285,10 @@ def _lbfgs(hp, x0, lam, max_iter, say, hold=None):
     x = jnp.asarray(x0)
     free = np.ones(x.size, bool) if hold is None else ~np.asarray(hold, bool)
     c = dict(hp.c, free=jnp.asarray(free), x_fix=x)
-    state = _OPT.init(x)
+    # no weak types: optax's initial state holds weakly typed scalars (the line search's
+    # info) that its first update returns strongly typed, and the update compiled twice
+    # (measured: 23 s each on the 2 × 4-knot test case)
+    state = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=a.dtype), _OPT.init(x))
     lam = jnp.asarray(float(lam))
     hist = []
     it = 0
