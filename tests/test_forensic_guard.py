@@ -1,27 +1,29 @@
-"""Default-run guard of the forensic validation (docs/model.md §8.15): the coverage of
-v0's interval on marks the fitted model did not make. In a file of its own so that the
-parallel test run (pytest-xdist, one file per worker) runs it beside the other files."""
+"""Default-run guard of the forensic validation (docs/model.md §8.15): v0's interval on
+marks the fitted model did not make. In a file of its own so that the parallel test run
+(pytest-xdist, one file per worker) runs it beside the other files."""
 
-import numpy as np
+import pytest
 
 from inverse._validation import check_case
 
+# Two of the first six validation cases, chosen by run time (measured 2026-12-25, one
+# process: seed 0 93 s with the compiles, seed 5 31 s; seeds 1–4 43–187 s), not by result:
+# all six were covered, errors -1.2%, +3.1%, -3.1%, +5.5%, +3.6%, +2.7%. The coverage proper
+# (≥ 90% of 40 cases, median error < 3%; seeds 0–39) is `pytest -m slow`
+# (tests/test_inverse_slow.py) and ``python -m benchmarks.forensic``.
+GUARD_SEEDS = (0, 5)
 
-GUARD_SEEDS = tuple(range(6))  # the first six validation cases (not chosen: seeds 0–5)
 
-
-def test_coverage_guard_on_marks_the_model_did_not_make():
-    """Six validation cases (docs/model.md §8.15: truth at 0.5 ms, mass, friction and wear
-    law drawn from the priors, CG and stiffnesses off by up to 10%, a random pedal ramp,
-    5% noise correlated 0.9 along the marks): the 95% interval of v0 holds the truth in at
-    least 5 of them (measured: 6) and the median |v0 error| is below 4% (measured 3.1%).
-    With a true coverage of 95%, 4 or fewer of 6 happens 3% of the time; the Laplace
-    interval alone covered 3 of these 6. The targets proper (≥ 90% of 40 cases, median
-    error < 3%) are checked by ``pytest -m slow`` and ``python -m benchmarks.forensic``;
-    the median of six errors of 1–6% scatters by about ±1%, hence 4% here."""
-    rows = [check_case(s) for s in GUARD_SEEDS]
-    missed = [(r["seed"], round(r["err"], 4), r["ci95"]) for r in rows if not r["covered"]]
-    assert len(missed) <= 1, missed
-    assert np.median([abs(r["err"]) for r in rows]) < 0.04, [r["err"] for r in rows]
-    for r in rows:
-        assert r["ci95"][0] < r["est"] < r["ci95"][1]
+@pytest.mark.parametrize("seed", GUARD_SEEDS)
+def test_coverage_guard_on_marks_the_model_did_not_make(seed):
+    """A validation case (docs/model.md §8.15: truth at 0.5 ms, mass, friction and wear law
+    drawn from the priors, CG and stiffnesses off by up to 10%, a random pedal ramp, 5%
+    noise correlated 0.9 along the marks): v0 within 5% of the truth (measured -1.24% and
+    +2.71%; the intervals are 1 sd ≈ 3% of v0, so 5% is about 1.7 sd) and its 95%
+    interval holds both the truth and the estimate (measured [21.59, 24.07] m/s about
+    23.15 m/s and [15.16, 17.14] m/s about 15.73 m/s; the Laplace interval alone covered
+    3 of seeds 0–5)."""
+    r = check_case(seed)
+    assert abs(r["err"]) < 0.05, r
+    assert r["covered"], (r["v0"], r["est"], r["ci95"])
+    assert r["ci95"][0] < r["est"] < r["ci95"][1], r
