@@ -35,12 +35,14 @@ def pytest_unconfigure(config):
         os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
 
 
-# The longest files first (measured on a fresh clone at ac752a8, 2 cores: the forensic
-# guard 442 s, the impact fixtures of test_forensic about 300 s, test_histories about
-# 200 s, the notebooks about 150 s): the parallel run hands out whole files in collection
-# order (--dist loadfile), and a long file handed out last runs on alone at the end.
-LONGEST_FIRST = ("test_forensic_guard.py", "test_forensic.py", "test_histories.py",
-                 "test_notebooks.py")
+# The longest files first (measured on a fresh clone at 8e8eabb, 2 cores, summed over each
+# file's tests: test_histories 269 s, test_forensic 218 s, test_forensic_guard 168 s,
+# test_forward 153 s, test_sweep 99 s, test_friction 62 s; the rest below 60 s): the
+# parallel run hands out whole files in this order, then the others in collection order
+# (--dist loadfile), so the short files fill in at the end instead of a long file running
+# on alone.
+LONGEST_FIRST = ("test_histories.py", "test_forensic.py", "test_forensic_guard.py",
+                 "test_forward.py", "test_sweep.py", "test_friction.py")
 
 
 def pytest_collection_modifyitems(session, config, items):

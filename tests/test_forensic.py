@@ -370,6 +370,8 @@ def test_v0_interval_is_its_profile_likelihood_interval(impact_fit):
     assert np.min(dl) == 0.0
     assert rec.values["v0"] == pytest.approx(prof["median"], abs=1e-9)
     assert lo < rec.values["v0"] < hi
+    llo, lhi = prof["laplace_ci95"]  # beside it (notebook 2 plots both)
+    assert llo < rec.values["v0"] < lhi and lhi - llo < hi - lo
     assert any("profile likelihood" in n for n in rec.notes)
     assert not any("profile of v0 did not rise" in w for w in rec.warnings)
 
@@ -398,11 +400,12 @@ def test_impact_marks_fitted_as_a_stop_are_flagged(impact_obs, params):
 
 def test_cli_impact_options(tmp_path, capsys):
     """The CLI's impact and prior options with units; warnings on stderr; bad combinations
-    refused with status 2 before any computation."""
+    refused with status 2 before any computation. (Without the profile of v0, which the
+    fits above check: 13 s instead of 30 s.)"""
     out = tmp_path / "out"
     code = main(["reconstruct", IMPACT_MARKS, "--end", "impact", "--impact-speed", "40 km/h",
                  "--impact-speed-sd", "7 km/h", "--starts", str(N_STARTS), "--prior",
-                 "m=1500,75", "--out", str(out), "--no-plot", "--no-cache"])  # fmt: skip
+                 "m=1500,75", "--no-profile", "--out", str(out), "--no-plot", "--no-cache"])  # fmt: skip
     cap = capsys.readouterr()
     assert code == 0, cap.err
     assert "impact_speed" in cap.out and "uncertainty budget" in cap.out

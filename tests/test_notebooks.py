@@ -1,9 +1,11 @@
 """The notebooks run top to bottom (executed with nbclient in a fresh kernel).
 
-Notebooks 1–4 are in the default run (about 20 s each), so a notebook that breaks fails
-CI. Notebook 5 (input histories recovered from a pedal release) runs a full history fit,
-several minutes on 2 cores: it is a slow check; the default run guards the history fit
-itself (tests/test_histories.py).
+Notebooks 1, 3 and 4 are in the default run (10–30 s each), so a notebook that breaks
+fails CI. Two are slow checks, each with its calls guarded in the default run:
+notebook 2 (reconstruction, 140 s on 2 busy cores: two fits with the profile of v0) by
+tests/test_forensic.py, whose impact fit is the notebook's own call and checks the fields
+it plots, and tests/test_inverse.py; notebook 5 (input histories recovered from a pedal
+release: a full history fit, several minutes) by tests/test_histories.py.
 """
 
 import os
@@ -52,6 +54,7 @@ def test_sweeps_sensitivities_notebook():
     _run("03_sweeps_sensitivities.ipynb")
 
 
+@pytest.mark.slow
 def test_reconstruction_notebook():
     _run("02_reconstruction.ipynb")
 
