@@ -35,7 +35,7 @@ def pytest_unconfigure(config):
         os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
 
 
-# The longest files first (measured on a fresh clone at 8e8eabb, 2 cores, summed over each
+# The longest files first (measured on a fresh clone at e203b09, 2 cores, summed over each
 # file's tests: test_histories 269 s, test_forensic 218 s, test_forensic_guard 168 s,
 # test_forward 153 s, test_sweep 99 s, test_friction 62 s; the rest below 60 s): the
 # parallel run hands out whole files in this order, then the others in collection order
