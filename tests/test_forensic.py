@@ -405,7 +405,8 @@ def test_cli_impact_options(tmp_path, capsys):
     out = tmp_path / "out"
     code = main(["reconstruct", IMPACT_MARKS, "--end", "impact", "--impact-speed", "40 km/h",
                  "--impact-speed-sd", "7 km/h", "--starts", str(N_STARTS), "--prior",
-                 "m=1500,75", "--no-profile", "--out", str(out), "--no-plot", "--no-cache"])  # fmt: skip
+                 "m=1500,75", "--no-profile", "--out", str(out), "--no-plot",
+                 "--no-cache"])  # fmt: skip
     cap = capsys.readouterr()
     assert code == 0, cap.err
     assert "impact_speed" in cap.out and "uncertainty budget" in cap.out

@@ -120,6 +120,9 @@ def test_reductions_match_the_stored_series(vehicle_case):
     np.testing.assert_allclose(acc, jnp.max(jnp.abs(rows)), rtol=1e-14)
 
 
+A_BRAKE, C_DRAG = 7.0, 0.02  # the point mass's deceleration v' = −(a + c v²) [m/s², 1/m]
+
+
 def _braking_point_mass(y, t, dt):
     """One RK4 step of a point mass braking to rest, v' = −(a + c v²), x' = v, frozen once
     v ≤ 0 (the stop latch, as the vehicle's): a loop with a stop and skipped blocks that
@@ -127,7 +130,7 @@ def _braking_point_mass(y, t, dt):
 
     def f(t, y):
         moving = (y["v"] > 0.0).astype(y["v"].dtype)
-        return {"x": moving * y["v"], "v": -moving * (7.0 + 0.02 * y["v"] ** 2)}, {}
+        return {"x": moving * y["v"], "v": -moving * (A_BRAKE + C_DRAG * y["v"] ** 2)}, {}
 
     y1, aux = tj.rk4(f, y, t, dt)
     return {"x": y1["x"], "v": jnp.maximum(y1["v"], 0.0)}, aux
@@ -136,8 +139,8 @@ def _braking_point_mass(y, t, dt):
 def test_checkpoint_modes_give_the_same_gradient_on_a_braking_point_mass():
     """The three checkpoint modes of the reverse-mode loop give the same gradient of the
     stopping distance with respect to the initial speed (to rounding, 1e-12: the same
-    arithmetic, recomputed), on a stop in the seventh of eight blocks (the last one skipped), and it
-    is the analytic one, dx/dv0 = v0 / (a + c v0²), to the error of the step in which the
+    arithmetic, recomputed), on a stop in the seventh of eight blocks (the last one
+    skipped), and it is the analytic one, dx/dv0 = v0 / (a + c v0²), to the error of the step in which the
     mass stops (measured 1.4e-3 at dt = 5 ms, 1.4e-4 at 1 ms; bound 3e-3)."""
 
     def dist(v0, mode):
@@ -147,14 +150,14 @@ def test_checkpoint_modes_give_the_same_gradient_on_a_braking_point_mass():
                                   checkpoint=mode)  # fmt: skip
         return f["x"]
 
-    v0 = jnp.asarray(12.0)
-    g = [float(jax.grad(dist)(v0, m)) for m in ("none", "step", "nested")]
+    v0 = 12.0
+    g = [float(jax.grad(dist)(jnp.asarray(v0), m)) for m in ("none", "step", "nested")]
     np.testing.assert_allclose(g, g[0], rtol=1e-12)
     # x(v0) = ln(1 + c v0²/a) / (2c); the stop, t = atan(v0 √(c/a)) / √(ac) = 1.52 s, is in
     # the seventh of eight blocks of 50 steps
-    np.testing.assert_allclose(g[0], 12.0 / (7.0 + 0.02 * 144.0), rtol=3e-3)
+    np.testing.assert_allclose(g[0], v0 / (A_BRAKE + C_DRAG * v0**2), rtol=3e-3)
     with pytest.raises(ValueError, match="checkpoint"):
-        dist(v0, "sometimes")
+        dist(jnp.asarray(v0), "sometimes")
 
 
 @pytest.mark.slow
