@@ -79,7 +79,7 @@ import optax
 
 import twqd_jax as tj
 
-from ._diagnostics import ar1_estimate, misfit, significant_rho
+from ._diagnostics import misfit
 from ._loss import simulate_marks, weighted_residuals, whiten
 from ._problem import DEFAULT_BOUNDS, Problem, _assemble, sigmoid_np, z_from_theta
 from ._profile import CHI2_95
@@ -886,15 +886,9 @@ def fit_histories(rec0, obs, params, profiles, smoothness=None, *, prob, data,
 
     def noise_at(x):
         """(s², ρ, whitened residuals e, dof) of the readings at x, as the constant fit
-        estimates them (``inverse._reconstruct._noise``), and (f, path_end [m])."""
+        estimates them (:meth:`Problem.noise_estimate`), and (f, path_end [m])."""
         _, (_, f, r0, path_end) = _residuals(jnp.asarray(x), hp.c)
-        r0 = np.asarray(r0)[:m]
-        prev = np.asarray(prob.data["prev"])[:m]
-        has_prev = np.asarray(prob.data["has_prev"])[:m]
-        rho = significant_rho(ar1_estimate(r0, prev, has_prev), int(has_prev.sum()))
-        e = np.asarray(whiten(r0, prev, has_prev, rho))
-        dof = max(m - p - (1 if prob.relative else 0), 1)
-        s2 = 1.0 if prob.obs.sigma is not None else max(float(e @ e) / dof, 1e-300)
+        s2, rho, e, dof = prob.noise_estimate(r0, p, floor=True)
         return s2, rho, e, dof, (np.asarray(f)[:m], np.asarray(path_end))
 
     def renoise(x):

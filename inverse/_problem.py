@@ -25,6 +25,7 @@ import numpy as np
 import twqd_jax as tj
 
 from ._baseline import skid_formula_estimate
+from ._diagnostics import ar1_estimate, significant_rho
 from ._loss import DEFAULT_FLOOR, DEFAULT_REL, simulate_marks, weighted_residuals, whiten
 from ._observations import DEFAULT_DT, WHEELS, MarkObservation
 from ._priors import FRICTION_SCALE, IMPACT_SPEED, P_REF, param_group, prior_bounds, \
@@ -444,6 +445,30 @@ class Problem:
         """The data arrays with the readings weighted by 1/√s2 and AR(1)-whitened with
         ``rho`` (the noise level and correlation estimated from a previous fit)."""
         return dict(self.data, w_data=jnp.asarray(1.0 / math.sqrt(s2)), rho=jnp.asarray(rho))
+
+    def noise_estimate(self, r, p: int, *, floor: bool = False):
+        """(s², ρ, e, dof): the readings' noise level and AR(1) correlation estimated from
+        their residuals ``r`` (the first :attr:`m` rows, unwhitened, weighted by the noise
+        model) at a fit of ``p`` unknowns: ρ the lag-one correlation along each wheel's
+        mark (:func:`inverse._diagnostics.significant_rho`: 0 unless significant), e the
+        residuals whitened with it, dof = m − p (− 1 in relative mode, for the fitted
+        intensity scale) and s² = eᵀe / dof (1 when the readings carry their own σ).
+
+        ``floor``: dof at least 1 and s² above 0 (the history fit, whose knots may come
+        close to the readings' count) instead of an error when m ≤ p."""
+        m = self.m
+        r = np.asarray(r)[:m]
+        prev = np.asarray(self.data["prev"])[:m]
+        has_prev = np.asarray(self.data["has_prev"])[:m]
+        rho = significant_rho(ar1_estimate(r, prev, has_prev), int(has_prev.sum()))
+        e = np.asarray(whiten(r, prev, has_prev, rho))
+        dof = m - p - (1 if self.relative else 0)
+        if floor:
+            dof = max(dof, 1)
+        elif dof <= 0:
+            raise ValueError(f"need more readings ({m}) than unknowns ({p}) to estimate the noise")
+        s2 = 1.0 if self.obs.sigma is not None else float(e @ e) / dof
+        return (max(s2, 1e-300) if floor else s2), rho, e, dof
 
     # pure functions of the physical unknowns (for tests, notebooks, the report)
     def residuals(self, theta, *, stage_loop=True):

@@ -20,8 +20,8 @@ import numpy as np
 
 import twqd_jax as tj
 
-from ._diagnostics import ar1_estimate, misfit, significant_rho
-from ._loss import DEFAULT_FLOOR, DEFAULT_REL, whiten
+from ._diagnostics import misfit
+from ._loss import DEFAULT_FLOOR, DEFAULT_REL
 from ._observations import DEFAULT_DT
 from ._priors import IMPACT_SPEED
 from ._histories import check_profiles, fit_histories, merge
@@ -46,18 +46,9 @@ def _short(prob, out, best) -> bool:
 
 
 def _noise(prob, out, best, p):
-    """(s², ρ, whitened residuals, dof) of the best start's readings."""
-    m = prob.m
-    r = out["aux"]["r_data"][best][:m]
-    prev = np.asarray(prob.data["prev"])[:m]
-    has_prev = np.asarray(prob.data["has_prev"])[:m]
-    rho = significant_rho(ar1_estimate(r, prev, has_prev), int(has_prev.sum()))
-    e = np.asarray(whiten(r, prev, has_prev, rho))
-    dof = m - p - (1 if prob.relative else 0)
-    if dof <= 0:
-        raise ValueError(f"need more readings ({m}) than unknowns ({p}) to estimate the noise")
-    s2 = 1.0 if prob.obs.sigma is not None else float(e @ e) / dof
-    return s2, rho, e, dof
+    """(s², ρ, whitened residuals, dof) of the best start's readings
+    (:meth:`Problem.noise_estimate`)."""
+    return prob.noise_estimate(out["aux"]["r_data"][best], p)
 
 
 def _budget(J_groups, cov, grad=None) -> dict:
