@@ -23,7 +23,8 @@ from twqd_jax._wear import wear_rate
 
 PAPER = tj.Maneuver(20.0, -1.5, 700.0, 450.0)
 DT = 1e-3  # s: the step these tests' measured figures were taken at (finer than the default)
-H_PAPER = 6.0  # s: horizon of every 20 m/s paper-case run (stops in about 4.4 s)
+H_PAPER = 6.0  # s: horizon of every 20 m/s paper-case run (stops in about 4.4 s); the
+# dry-road runs of other checks use it too, so that they share its compiled loop
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +77,7 @@ def test_locked_wheel_stop_matches_textbook(v0):
 # 3 ------------------------------------------------------------------------------------
 def test_free_rolling_deceleration(dry):
     v0 = 20.0
-    tr = tj.simulate(dry, tj.Maneuver(v0, 0.0, 0.0, 0.0), dt=DT, duration=2.0)
+    tr = tj.simulate(dry, tj.Maneuver(v0, 0.0, 0.0, 0.0), dt=DT, duration=H_PAPER)  # (shared)
     veh = dry.vehicle
     u = np.asarray(tr.u)
     decel = (u[0] - u[-1]) / float(tr.t[-1])
@@ -89,7 +90,7 @@ def test_free_rolling_deceleration(dry):
 # 4 ------------------------------------------------------------------------------------
 def test_yaw_rate_sign_follows_steering(dry):
     for steer in (+0.5, -0.5):
-        tr = tj.simulate(dry, tj.Maneuver(15.0, steer, 0.0, 0.0), dt=DT, duration=2.0)
+        tr = tj.simulate(dry, tj.Maneuver(15.0, steer, 0.0, 0.0), dt=DT, duration=H_PAPER)
         r = float(tr.yaw_rate[-1])
         assert np.sign(r) == np.sign(steer), (steer, r)  # ISO: positive steer turns left
         assert abs(float(tr.u[-1] * tr.yaw_rate[-1])) < 0.3 * 9.81  # low g
@@ -317,7 +318,7 @@ def test_paper_dry_cases_do_not_spin(dry, v0):
 
 
 def test_validation_manoeuvre_peak_yaw_rate(dry):
-    tr = tj.simulate(dry, tj.Maneuver(25 / 3.6, -1.0, 600.0, 400.0), dt=DT, duration=3.0)
+    tr = tj.simulate(dry, tj.Maneuver(25 / 3.6, -1.0, 600.0, 400.0), dt=DT, duration=H_PAPER)
     peak = float(jnp.min(tr.yaw_rate))
     assert abs(peak + 0.08) < 0.004  # Fig. 9: 0.08 rad/s, calibrated steering ratio (5%)
 
