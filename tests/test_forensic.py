@@ -127,6 +127,34 @@ def test_ar1_estimate_and_whitening():
     assert abs(runs_z(e, np.ones(n, bool), wheel)) < 3  # whitened: chance
 
 
+def test_problem_noise_estimate_recovers_an_ar1_noise_along_each_mark():
+    """Problem.noise_estimate (the constant and the history fit's one estimate): residuals
+    AR(1) along each wheel's mark with ρ = 0.6 and sd 0.7 give ρ within 0.1 (its standard
+    error √((1 − ρ²)/n) is 0.064 for the 4 × 39 pairs) and s² within 20% of 0.49 (the
+    whitened innovations keep the sd; dof = m − p; the standard error of s² is about
+    √(2/dof) ≈ 11%; measured ρ 0.542, s² 0.496); with more unknowns than readings it
+    refuses, naming both counts, unless floored (dof 1)."""
+    p = tj.default_params()
+    obs = inverse.synthesize(p, tj.Maneuver(16.0, 0.0, 900.0, 600.0), np.arange(0.0, 20.0, 0.5))
+    prob = inverse.Problem(obs, p, default_priors=False)
+    prev = np.asarray(prob.data["prev"])[:prob.m]
+    has = np.asarray(prob.data["has_prev"])[:prob.m]
+    rng = np.random.default_rng(3)
+    assert np.all(prev[has > 0] < np.nonzero(has > 0)[0])  # readings in mark order
+    r = np.empty(prob.m)
+    for i in range(prob.m):
+        eps = 0.7 * rng.standard_normal()
+        r[i] = 0.6 * r[prev[i]] + math.sqrt(1 - 0.36) * eps if has[i] else eps
+    s2, rho, e, dof = prob.noise_estimate(r, 3)
+    assert dof == prob.m - 3
+    assert rho == pytest.approx(0.6, abs=0.1)
+    assert s2 == pytest.approx(0.49, rel=0.2)
+    assert abs(ar1_estimate(e, prev, has)) < 0.1
+    with pytest.raises(ValueError, match=rf"more readings \({prob.m}\) than unknowns"):
+        prob.noise_estimate(r, prob.m)
+    assert prob.noise_estimate(r, prob.m, floor=True)[3] == 1
+
+
 # ---------------------------------------------------------------------------------------
 # the profile likelihood of v0
 # ---------------------------------------------------------------------------------------
