@@ -427,8 +427,9 @@ def _pedal():
 @pytest.mark.slow
 def test_pedal_applied_over_0_6_s_v0_within_2_percent():
     # measured 2026-12-25 at 4982c8a: v0 19.668 (-1.66%), 95% [18.93, 20.42], the last fit
-    # at its cap; an L-BFGS start gradient equal to rounding (forward mode) gave -3.05%
-    # (docs/model.md §8.17: the capped fit moves within v0's sd with the optimiser's path)
+    # at its cap; an L-BFGS start gradient equal to rounding (forward mode) gave -3.05%,
+    # and a cap of 500 iterations -2.15%, still not converged (docs/model.md §8.17: the
+    # capped fit moves within v0's sd with the optimiser's path)
     # measured 2026-12-22 with the first fit after the ramped start weighted by the noise
     # model (docs/model.md §8.17): v0 20.27 (+1.34%), 95% [19.47, 21.08], the readings'
     # residual variance 0.21 of the noise model's; on the noise seeds 4 and 5 -1.21% and
