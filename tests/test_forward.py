@@ -77,7 +77,7 @@ def test_locked_wheel_stop_matches_textbook(v0):
 # 3 ------------------------------------------------------------------------------------
 def test_free_rolling_deceleration(dry):
     v0 = 20.0
-    tr = tj.simulate(dry, tj.Maneuver(v0, 0.0, 0.0, 0.0), dt=DT, duration=H_PAPER)  # (shared)
+    tr = tj.simulate(dry, tj.Maneuver(v0, 0.0, 0.0, 0.0), dt=DT, duration=H_PAPER)
     veh = dry.vehicle
     u = np.asarray(tr.u)
     decel = (u[0] - u[-1]) / float(tr.t[-1])

@@ -140,8 +140,9 @@ def test_checkpoint_modes_give_the_same_gradient_on_a_braking_point_mass():
     """The three checkpoint modes of the reverse-mode loop give the same gradient of the
     stopping distance with respect to the initial speed (to rounding, 1e-12: the same
     arithmetic, recomputed), on a stop in the seventh of eight blocks (the last one
-    skipped), and it is the analytic one, dx/dv0 = v0 / (a + c v0²), to the error of the step in which the
-    mass stops (measured 1.4e-3 at dt = 5 ms, 1.4e-4 at 1 ms; bound 3e-3)."""
+    skipped), and it is the analytic one, dx/dv0 = v0 / (a + c v0²), to the error of the
+    step in which the mass stops (measured 1.4e-3 at dt = 5 ms, 1.4e-4 at 1 ms; bound
+    3e-3)."""
 
     def dist(v0, mode):
         y0 = {"x": jnp.zeros_like(v0), "v": v0}
