@@ -35,14 +35,17 @@ def pytest_unconfigure(config):
         os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
 
 
-# The longest files first (measured on a fresh clone at e203b09, 2 cores, summed over each
-# file's tests: test_histories 269 s, test_forensic 218 s, test_forensic_guard 168 s,
-# test_forward 153 s, test_sweep 99 s, test_friction 62 s; the rest below 60 s): the
+# The longest files first (measured on a fresh clone at f2e9a22, 2 cores, summed over each
+# file's tests: test_histories 299 s, test_forensic 220 s, test_forward 138 s,
+# test_forensic_guard 134 s, test_sweep 107 s; test_friction, test_inverse,
+# test_integrate, test_figures and test_notebooks 54-58 s; the rest below 45 s): the
 # parallel run hands out whole files in this order, then the others in collection order
-# (--dist loadfile), so the short files fill in at the end instead of a long file running
-# on alone.
-LONGEST_FIRST = ("test_histories.py", "test_forensic.py", "test_forensic_guard.py",
-                 "test_forward.py", "test_sweep.py", "test_friction.py")
+# (--dist loadfile with --no-loadscope-reorder, pyproject.toml), so the short files fill
+# in at the end instead of a long file running on alone.
+LONGEST_FIRST = ("test_histories.py", "test_forensic.py", "test_forward.py",
+                 "test_forensic_guard.py", "test_sweep.py", "test_friction.py",
+                 "test_inverse.py", "test_integrate.py", "test_figures.py",
+                 "test_notebooks.py")
 
 
 def pytest_collection_modifyitems(session, config, items):
