@@ -45,7 +45,8 @@ def main(argv=None) -> int:
     variants = {
         "stages inlined": lambda p, m: _simulate_impl(p, m, table, dt, n_steps),
         "stage loop": lambda p, m: _simulate_impl(p, m, table, dt, n_steps, stage_loop=True),
-        "shipped (custom_jvp)": lambda p, m: _simulate_core(p, m, table, dt, n_steps),
+        "shipped (custom_jvp)": lambda p, m: _simulate_core(p, m, table, dt, n_steps,
+                                                         np.int32(n_steps)),
     }
     rows, results = [], {}
     for name, sim in variants.items():

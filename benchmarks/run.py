@@ -419,7 +419,8 @@ def bench_simulate(tab, quick, params, man, horizon, jax_runs):
     if not quick:
         p, m, table = paper_case()
         n = int(math.ceil(horizon / DT - 1e-9))
-        _, t_compile = timed_compile(_simulate_jit, p, m, table, jnp.asarray(DT), n_steps=n)
+        _, t_compile = timed_compile(_simulate_jit, p, m, table, jnp.asarray(DT),
+                                     n_steps=tj.steps_bucket(n), limit=np.int32(n))  # fmt: skip
         tab.add("simulate", f"compile by itself (lower + compile), {n} steps", t_compile, "s")
         out["t_compile"] = t_compile
     return out
@@ -958,7 +959,7 @@ def _residual_fn(n_unknowns):
         man = tj.Maneuver(v0, steer, tf, tr, man0.ramp_time)
         # tj.simulate's jitted core: values from the inlined stages, derivatives through
         # its custom_jvp rule (the stage loop; docs/model.md §7.7)
-        return _simulate_core(params, man, table, dt, N_STEPS)
+        return _simulate_core(params, man, table, dt, N_STEPS, np.int32(N_STEPS))
 
     def features(traj):
         return jnp.concatenate([traj.deposit[::50].ravel() * 1e6, traj.stopping_distance[None]])

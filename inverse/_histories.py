@@ -190,7 +190,7 @@ def _residuals(x, c):
     f, info = simulate_marks(
         p, man, table, d["wheel"], d["lo"], d["hi"], dt=d["dt"], n_steps=n_steps,
         impact_at=d["impact_at"] if impact else None, seen=d["seen"], anchor=anchor,
-        reverse=True, checkpoint="nested",
+        reverse=True, checkpoint="nested", limit=d["n_limit"],
     )  # fmt: skip
     r0, k = weighted_residuals(f, d["y"], d["sigma"], d["mask"], use_sigma=d["use_sigma"],
                                relative=d["relative"], rel=d["rel"], floor=d["floor"])  # fmt: skip
@@ -262,7 +262,7 @@ class HistoryProblem:
         self.names = self.other + tuple(f"{n}[{i}]" for n, k in zip(self.hist, self.sizes)
                                         for i in range(k))  # fmt: skip
         prior_idx = tuple(self.other.index(pr.name) for pr in prob.priors)
-        static = _Static((self.other, self.hist, self.sizes, int(prob.n_steps),
+        static = _Static((self.other, self.hist, self.sizes, int(prob.n_loop),
                           bool(prob.impact), prior_idx))  # fmt: skip
         self.c = dict(data=data, static=static, lo=jnp.asarray(self.lo), hi=jnp.asarray(self.hi),
                       times={n: jnp.asarray(times[n], jnp.float64) for n in self.hist},

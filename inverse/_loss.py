@@ -53,7 +53,7 @@ HELD = ("x", "y", "yaw", "wear", "distance", "moving_time", "e_brake", "e_roll",
 
 def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_name=None,
                    stage_loop=True, impact_at=None, seen=None, anchor=0.0, reverse=False,
-                   checkpoint="none"):  # fmt: skip
+                   checkpoint="none", limit=None):  # fmt: skip
     """Simulated mean deposit over each measurement cell, and run diagnostics.
 
     Args:
@@ -61,6 +61,8 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
         table: friction table of ``params`` (its ``scale`` is the friction scale used).
         wheel: (M,) int wheel index per reading.  lo, hi: (M,) cell edges [m].
         dt: step [s] (traced scalar).  n_steps: number of steps (static, the horizon).
+        limit: optional traced horizon in steps ≤ ``n_steps``, which then only sizes the
+            compiled loop (:func:`twqd_jax.steps_bucket`: nearby horizons share it).
         axis_name: name of an enclosing ``vmap`` axis (the solver's starts), or None.
         stage_loop: RK4 stages in an inner loop (one RHS copy in the program: ~3× faster
             to compile under ``jacfwd``, what the solver uses) or inline (a faster
@@ -123,7 +125,7 @@ def simulate_marks(params, maneuver, table, wheel, lo, hi, *, dt, n_steps, axis_
         # forward mode: the step in a conditional keeps the loop body on the calling
         # thread (docs/model.md §7.6; the 4-unknown Jacobian 1.22x faster, equal to the
         # last bit); reverse mode runs slower with it
-        small_body=not reverse,
+        small_body=not reverse, limit=limit,
     )  # fmt: skip
     path, dep = rows[0], rows[1]
     speed_end = speed_of(final)

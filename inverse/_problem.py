@@ -206,6 +206,7 @@ def residuals_theta(theta, data, *, names, n_steps, impact=False, axis_name=None
         p, man, table, data["wheel"], data["lo"], data["hi"], dt=data["dt"], n_steps=n_steps,
         axis_name=axis_name, stage_loop=stage_loop, anchor=anchor,
         impact_at=data["impact_at"] if impact else None, seen=data["seen"],
+        limit=data["n_limit"],
     )  # fmt: skip
     r0, k = weighted_residuals(
         f, data["y"], data["sigma"], data["mask"], use_sigma=data["use_sigma"],
@@ -252,8 +253,10 @@ class Problem:
         scale).  end: ``"rest"`` or ``"impact"``.  impact_at: point of impact along the
         path [m] (None at rest).  impact_prior: (mean, sd) [m/s] or None.
         dt: RK4 step [s].  duration: observation horizon [s] (:func:`observation_horizon`).
-        n_steps: the horizon in RK4 steps.  obs: the readings compared (at an impact,
-        those before it).  m: their number.  n_dropped: readings past the impact point.
+        n_steps: the horizon in RK4 steps.  n_loop: the static length of the compiled
+        loop that runs them (:func:`twqd_jax.steps_bucket`).  obs: the readings compared
+        (at an impact, those before it).  m: their number.  n_dropped: readings past the
+        impact point.
         skid_distance: longest visible mark [m].  v_skid: skid-formula v0 [m/s] (to a
         stop, or to the impact speed of the prior) and mu_skid the friction coefficient
         used for it.  data: dict of arrays passed to the solver (readings padded to a
@@ -358,6 +361,9 @@ class Problem:
             raise ValueError(f"duration must be in (0, 300] s, got {duration}")
         self.duration = float(duration) if duration else observation_horizon(obs, self.base)
         self.n_steps = int(math.ceil(self.duration / self.dt - 1e-9))
+        # the static length of the compiled loop, run to n_steps (data["n_limit"]): the
+        # horizons of one bucket share the solver's programs (twqd_jax.steps_bucket)
+        self.n_loop = tj.steps_bucket(self.n_steps)
         m = obs.n
         self.m = m
         M = PAD * int(math.ceil(m / PAD))
@@ -401,7 +407,8 @@ class Problem:
             sigma=padded(sigma, 1.0), mask=padded(np.ones(m), 0.0),
             use_sigma=jnp.asarray(obs.sigma is not None), relative=jnp.asarray(self.relative),
             rel=jnp.asarray(float(rel)), floor=jnp.asarray(float(floor)),
-            dt=jnp.asarray(self.dt), lo_b=jnp.asarray(self.bounds[:, 0]),
+            dt=jnp.asarray(self.dt), n_limit=jnp.asarray(self.n_steps, jnp.int32),
+            lo_b=jnp.asarray(self.bounds[:, 0]),
             hi_b=jnp.asarray(self.bounds[:, 1]),
             len_obs=jnp.asarray(len_obs), len_sigma=jnp.asarray(len_sig),
             len_mask=jnp.asarray(len_mask), w_len=jnp.asarray(0.0),
@@ -476,7 +483,7 @@ class Problem:
         ``stage_loop`` as in :func:`inverse._loss.simulate_marks` (same values to
         rounding)."""
         r, _ = residuals_theta(jnp.asarray(theta, jnp.float64), self.data, names=self.names,
-                               n_steps=self.n_steps, impact=self.impact,
+                               n_steps=self.n_loop, impact=self.impact,
                                stage_loop=stage_loop)  # fmt: skip
         return r[: self.m]  # (the guide rows are zero outside the first stage)
 

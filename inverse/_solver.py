@@ -223,7 +223,7 @@ def solve(prob, theta0, *, max_iter=MAX_ITER, guide_iter=GUIDE_ITER, data=None,
         z = jnp.asarray(z_from_theta(np.asarray(theta0, float), lo, hi))
     else:
         z = jnp.asarray(z0)
-    static = dict(names=prob.names, n_steps=prob.n_steps, impact=prob.impact)
+    static = dict(names=prob.names, n_steps=prob.n_loop, impact=prob.impact)
     it_guide = np.zeros(z.shape[0], int)
     if guide_iter > 0:
         st = _solve(z, prob.with_guide(1.0), _settings(guide_iter, **GUIDE_TOL), **static)

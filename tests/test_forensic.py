@@ -337,7 +337,7 @@ def test_impact_misfit_is_smooth_in_v0(impact_fit, impact_obs):
     theta[:, prob.names.index("v0")] = v
 
     def one(th):
-        r, info = residuals_theta(th, prob.data, names=prob.names, n_steps=prob.n_steps,
+        r, info = residuals_theta(th, prob.data, names=prob.names, n_steps=prob.n_loop,
                                   impact=True)  # fmt: skip
         return r[: prob.m], info["speed_end"]
 

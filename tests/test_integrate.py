@@ -161,6 +161,63 @@ def test_checkpoint_modes_give_the_same_gradient_on_a_braking_point_mass():
         dist(jnp.asarray(v0), "sometimes")
 
 
+def test_steps_bucket_is_the_power_of_two_block_count_that_holds_the_horizon():
+    assert [tj.steps_bucket(n) for n in (1, 50, 51, 400, 401, 900, 1500, 1600, 1601)] == [
+        50, 50, 100, 400, 800, 1600, 1600, 1600, 3200]
+    with pytest.raises(ValueError, match="n_steps"):
+        tj.steps_bucket(0)
+
+
+@pytest.mark.parametrize("reverse", [True, False])
+@pytest.mark.parametrize("n", [130, 350])
+def test_a_limit_runs_a_longer_loop_as_the_loop_of_that_many_steps(reverse, n):
+    """``run_steps(..., limit=n)`` on a loop compiled for 400 steps gives what a loop of n
+    steps gives, exactly (the same steps in the same order): the final state, the step
+    count, the rows 0 … n, and the ``tail`` row of the final state in every row after n —
+    on the braking point mass stopped by n = 350 (at 1.52 s) and still moving at
+    n = 130 (0.65 s), in both loops (both jitted: XLA's fusion of an eager run rounds
+    differently); and the gradient of the distance in v0 is the same."""
+    dt = jnp.asarray(5e-3)
+    rec = lambda y, aux: (y["x"], y["v"])  # noqa: E731
+    tail = lambda y: (y["x"], jnp.zeros_like(y["v"]))  # noqa: E731
+
+    def run(v0, size, limit):
+        y0 = {"x": jnp.zeros_like(v0), "v": v0}
+        return tj.run_steps(_braking_point_mass, y0, size, dt, moving=lambda y: y["v"] > 0.0,
+                            record=rec, tail=tail, reverse=reverse, limit=limit)  # fmt: skip
+
+    v0 = jnp.asarray(12.0)
+    fa, _, ra, ka = jax.jit(run, static_argnums=(1, 2))(v0, n, None)
+    fb, _, rb, kb = jax.jit(run, static_argnums=1)(v0, 400, jnp.asarray(n))
+    assert int(kb) == int(ka) and (int(ka) == n) == (reverse or n == 130)
+    for k in fa:
+        assert float(fb[k]) == float(fa[k])
+    for a, b, t in zip(ra, rb, tail(fa)):
+        assert b.shape == (401,)
+        np.testing.assert_array_equal(b[: n + 1], a)
+        np.testing.assert_array_equal(b[n + 1:], float(t))
+    if reverse:
+        g = [jax.grad(lambda v: run(v, size, lim)[0]["x"])(v0)
+             for size, lim in ((n, None), (400, jnp.asarray(n)))]  # fmt: skip
+        assert float(g[1]) == pytest.approx(float(g[0]), rel=1e-14)
+
+
+def test_simulate_runs_the_horizons_of_one_bucket_on_one_program():
+    """Two horizons in one bucket (4.05–8 s at 5 ms) share ``simulate``'s compiled loop
+    and each trajectory has its own length, ceil(duration/dt) + 1 samples."""
+    from twqd_jax._simulate import _simulate_jit
+
+    p, m = tj.default_params(), tj.Maneuver(14.0, 0.0, 800.0, 500.0)
+    a = tj.simulate(p, m, duration=6.0)
+    before = _simulate_jit._cache_size()
+    b = tj.simulate(p, m, duration=7.5)
+    assert _simulate_jit._cache_size() == before
+    assert a.t.shape == (1201,) and b.t.shape == (1501,) and b.wear.shape == (1501, 4)
+    assert float(a.t[-1]) == pytest.approx(6.0) and float(b.t[-1]) == pytest.approx(7.5)
+    np.testing.assert_array_equal(b.wear[:1201], a.wear)  # stopped by 6 s: the same run
+    assert float(b.stop_time) == float(a.stop_time) and bool(a.stopped)
+
+
 @pytest.mark.slow
 def test_checkpoint_modes_give_the_same_gradient(vehicle_case):
     """The same on the vehicle's model step (the default run checks the point mass above:

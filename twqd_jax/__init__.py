@@ -23,7 +23,7 @@ _arrange_cpu_devices()
 from ._calibrate import Calibration, Target, calibrate
 from ._design import grid, latin_hypercube, random_design, stack_params, with_leaves
 from ._distributed import arranged_cpu_devices, gather_sweep
-from ._integrate import rk4, run_steps
+from ._integrate import rk4, run_steps, steps_bucket
 from ._friction import (
     MODELS,
     FrictionTable,
@@ -199,6 +199,7 @@ __all__ = [
     "rk4",
     "rk4_step",
     "run_steps",
+    "steps_bucket",
     "roughness_psd",
     "save_params",
     "savkoor_friction",

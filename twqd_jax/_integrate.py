@@ -24,6 +24,24 @@ RK4_WEIGHTS = (1 / 6, 1 / 3, 1 / 3, 1 / 6)
 BLOCK = 50  # steps per block of the reverse-mode loop; blocks after the stop are skipped
 
 
+def steps_bucket(n_steps: int) -> int:
+    """The static loop length for a horizon of ``n_steps`` steps: the smallest power of
+    two number of :data:`BLOCK`-step blocks that holds it (50, 100, 200, 400, 800, … steps).
+
+    A loop compiled for it runs any horizon up to it exactly (``run_steps(..., limit=)``),
+    so horizons from just over half of it up to it share one compiled program: at 5 ms,
+    2.05–4 s, 4.05–8 s, 8.05–16 s. The price is a series buffer at most twice as long
+    (its rows past the horizon are the held state's), against a recompile of the whole
+    loop per horizon (measured 5–11 s each for ``simulate``'s, docs/model.md §7.6)."""
+    n = int(n_steps)
+    if n < 1:
+        raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
+    blocks = 1
+    while blocks * BLOCK < n:
+        blocks *= 2
+    return blocks * BLOCK
+
+
 def _axpy(a, x, y):
     return jax.tree_util.tree_map(lambda xi, yi: yi + a * xi, x, y)
 
@@ -78,7 +96,8 @@ def _going(moving, stop_when, state, axis_name):
 
 def run_steps(step, y0, n_steps: int, dt, *, moving, record=None, tail=None, reduce=None,
               acc0=None, stop_when=None, axis_name=None, reverse: bool = False,
-              checkpoint: str = "none", anchor=0.0, small_body: bool = False):  # fmt: skip
+              checkpoint: str = "none", anchor=0.0, small_body: bool = False,
+              limit=None):  # fmt: skip
     """Integrate ``y0`` with ``step`` for at most ``n_steps`` fixed steps of ``dt``.
 
     Args:
@@ -115,11 +134,17 @@ def run_steps(step, y0, n_steps: int, dt, *, moving, record=None, tail=None, red
             (docs/model.md §7.6): 1.1–1.4× faster for the values of one scenario and
             1.2× for a forward-mode Jacobian, but 5–20% slower when the loop is
             differentiated in reverse mode, so reverse-mode callers go without.
+        limit: optional traced number of steps ≤ ``n_steps`` (an int scalar): the loop
+            stops there as if ``n_steps`` were ``limit``, and the rows from ``limit`` on
+            are ``tail`` rows of the state held there. ``n_steps`` then only sizes the
+            compiled loop and its series, so that nearby horizons share one program
+            (:func:`steps_bucket`).
 
     Returns:
         ``(y_final, acc, rows, k_end)``: the final state, the reduction (``None`` without
         ``reduce``), the rows (``None`` without ``record``) and the number of steps
-        integrated (``n_steps`` in reverse mode, where frozen blocks are skipped instead).
+        integrated (``n_steps``, or ``limit``, in reverse mode, where frozen blocks are
+        skipped instead).
     """
     add = lambda tree: jax.tree_util.tree_map(lambda x: x + anchor, tree)  # noqa: E731
     y0 = add(y0)
@@ -128,11 +153,13 @@ def run_steps(step, y0, n_steps: int, dt, *, moving, record=None, tail=None, red
         tail = lambda y: record(y, None)  # noqa: E731
     if checkpoint not in ("none", "step", "nested"):
         raise ValueError(f"checkpoint must be 'none', 'step' or 'nested', got {checkpoint!r}")
+    if limit is not None:
+        limit = jnp.minimum(jnp.asarray(limit, jnp.int32), n_steps)
     if reverse:
         return _scan_loop(step, y0, n_steps, dt, moving, record, tail, reduce, acc0,
-                          stop_when, axis_name, checkpoint, small_body)  # fmt: skip
+                          stop_when, axis_name, checkpoint, small_body, limit)  # fmt: skip
     return _while_loop(step, y0, n_steps, dt, moving, record, tail, reduce, acc0, stop_when,
-                       axis_name, anchor, small_body)  # fmt: skip
+                       axis_name, anchor, small_body, limit)  # fmt: skip
 
 
 def _one(step, y, k, dt, reduce, acc):
@@ -152,7 +179,8 @@ def _in_cond(always, stepped, tail, y, acc):
 
 
 def _while_loop(step, y0, n_steps, dt, moving, record, tail, reduce, acc0, stop_when,
-                axis_name, anchor, small_body):  # fmt: skip
+                axis_name, anchor, small_body, limit):  # fmt: skip
+    end = n_steps if limit is None else limit
     rows0 = None
     if record is not None:
         _, aux_shape = jax.eval_shape(lambda y: step(y, 0.0 * dt, dt), y0)
@@ -163,7 +191,7 @@ def _while_loop(step, y0, n_steps, dt, moving, record, tail, reduce, acc0, stop_
 
     def cond(carry):
         k, y = carry[0], carry[1]
-        return (k < n_steps) & _going(moving, stop_when, y, axis_name)
+        return (k < end) & _going(moving, stop_when, y, axis_name)
 
     def body(carry):
         k, y, acc, rows = carry
@@ -197,21 +225,26 @@ def _while_loop(step, y0, n_steps, dt, moving, record, tail, reduce, acc0, stop_
 
 
 def _scan_loop(step, y0, n_steps, dt, moving, record, tail, reduce, acc0, stop_when,
-               axis_name, checkpoint, small_body):  # fmt: skip
+               axis_name, checkpoint, small_body, limit):  # fmt: skip
     n_blocks = -(-n_steps // BLOCK)
     ragged = n_blocks * BLOCK != n_steps
+    end = n_steps if limit is None else limit
+    sel = lambda keep, a, b: jax.tree_util.tree_map(lambda x, y: jnp.where(keep, x, y), a, b)  # noqa: E731
 
     def one(carry, k):
         y, acc = carry
 
         def stepped(y, acc):
             new, aux, acc_new = _one(step, y, k, dt, reduce, acc)
-            if ragged:  # the last block runs past n_steps: hold there
-                keep = k < n_steps
-                new = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), new, y)
+            row = record(y, aux) if record is not None else None
+            if ragged or limit is not None:  # the last block runs past the end: hold there
+                keep = k < end
+                new = sel(keep, new, y)
                 if reduce is not None:
-                    acc_new = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), acc_new, acc)
-            return new, acc_new, (record(y, aux) if record is not None else None)
+                    acc_new = sel(keep, acc_new, acc)
+                if limit is not None and record is not None:  # rows from the end on: tail
+                    row = sel(keep, row, tail(y))
+            return new, acc_new, row
 
         if record is not None and small_body:
             new, acc_new, row = _in_cond(k >= 0, stepped, tail, y, acc)
@@ -236,7 +269,10 @@ def _scan_loop(step, y0, n_steps, dt, moving, record, tail, reduce, acc0, stop_w
                 lambda r: jnp.broadcast_to(r, (BLOCK,) + r.shape), row
             )
 
-        return jax.lax.cond(_going(moving, stop_when, carry[0], axis_name), run, frozen, carry)
+        go = _going(moving, stop_when, carry[0], axis_name)
+        if limit is not None:
+            go = go & (b * BLOCK < limit)
+        return jax.lax.cond(go, run, frozen, carry)
 
     if checkpoint == "nested":
         block = jax.checkpoint(block)
@@ -247,4 +283,4 @@ def _scan_loop(step, y0, n_steps, dt, moving, record, tail, reduce, acc0, stop_w
             lambda r, last: jnp.concatenate([r.reshape((-1,) + r.shape[2:])[:n_steps], last[None]]),
             rows, tail(final),
         )  # fmt: skip
-    return final, acc, rows, jnp.asarray(n_steps, jnp.int32)
+    return final, acc, rows, jnp.asarray(end, jnp.int32)

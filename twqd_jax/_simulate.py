@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import types
@@ -18,7 +19,7 @@ from ._maneuver import Maneuver, check_maneuver
 from ._pytree import pytree_dataclass
 from ._summary import SPIN_SIDESLIP, SPIN_YAW, all_finite, sideslip_series, stopped_at
 from ._friction import FrictionTable, build_friction_table
-from ._integrate import run_steps, rk4
+from ._integrate import run_steps, rk4, steps_bucket
 from ._vehicle import (
     GATE_DONE,
     VehicleState,
@@ -167,9 +168,12 @@ def carry_anchor(maneuver, table):
     return 0.0 * (sum(input_anchor_terms(maneuver)) + table.scale)
 
 
-def _simulate_impl(params, maneuver, table, dt, n_steps, *, stage_loop: bool = False):
+def _simulate_impl(params, maneuver, table, dt, n_steps, limit=None, *,
+                   stage_loop: bool = False):  # fmt: skip
     """The jitted body of :func:`simulate` (static ``n_steps``; ``stage_loop`` as in
-    :func:`model_step`: :func:`_simulate_core` takes its derivatives with it).
+    :func:`model_step`: :func:`_simulate_core` takes its derivatives with it). With a
+    traced ``limit`` ≤ ``n_steps`` the run ends there and the rows after it hold its
+    final state (:func:`~twqd_jax._integrate.run_steps`; :func:`simulate` trims them).
 
     The time loop (:func:`~twqd_jax._integrate.run_steps` in reverse mode: blocks of
     steps, those after the stop skipped) stores only the state per step (one packed row);
@@ -187,6 +191,7 @@ def _simulate_impl(params, maneuver, table, dt, n_steps, *, stage_loop: bool = F
         model_step(maneuver, params, table, stage_loop=stage_loop), s0, n_steps, dt,
         moving=still_moving, record=lambda state, aux: ravel_pytree(state)[0], reverse=True,
         small_body=not stage_loop,  # the values path (the derivatives' is slower with it)
+        limit=limit,
     )  # fmt: skip
     states = jax.vmap(unravel)(rows)
     t = jnp.arange(n_steps + 1, dtype=dt.dtype) * dt
@@ -209,7 +214,7 @@ def _simulate_impl(params, maneuver, table, dt, n_steps, *, stage_loop: bool = F
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
-def _simulate_core(params, maneuver, table, dt, n_steps):
+def _simulate_core(params, maneuver, table, dt, n_steps, limit):
     """:func:`_simulate_impl` whose values come from the four inlined RK4 stages and whose
     derivatives (``jvp``, ``jacfwd``, ``grad``: reverse mode transposes this rule) from
     the program with the stages in an inner loop, one copy of the vector field. The two
@@ -217,8 +222,9 @@ def _simulate_core(params, maneuver, table, dt, n_steps):
     2 ms, float64, 2 cores): ``jit(jacfwd)`` over 4 inputs compiles in 6.8 s and runs in
     0.12 s against 33.0 s and 0.37 s with the stages inlined throughout, ``jit(grad)``
     of one wear compiles in 10.7 s against 39.1 s; values run as fast as before
-    (docs/model.md §7.7)."""
-    return _simulate_impl(params, maneuver, table, dt, n_steps)
+    (docs/model.md §7.7). ``limit``: the horizon in steps (an int32 array), ``n_steps``
+    the static loop length (:func:`~twqd_jax.steps_bucket`)."""
+    return _simulate_impl(params, maneuver, table, dt, n_steps, limit)
 
 
 def _simulate_core_jvp(n_steps, primals, tangents):
@@ -232,7 +238,8 @@ def _simulate_core_jvp(n_steps, primals, tangents):
     def impl(*xs):
         it = iter(xs)
         full = [next(it) if keep else x for x, keep in zip(leaves, live)]
-        return _simulate_impl(*tree.unflatten(full), n_steps, stage_loop=True)
+        params, maneuver, table, dt, limit = tree.unflatten(full)
+        return _simulate_impl(params, maneuver, table, dt, n_steps, limit, stage_loop=True)
 
     return jax.jvp(impl, [x for x, keep in zip(leaves, live) if keep],
                    [t for t, keep in zip(tleaves, live) if keep])  # fmt: skip
@@ -242,6 +249,18 @@ _simulate_core.defjvp(_simulate_core_jvp, symbolic_zeros=True)
 
 
 _simulate_jit = jax.jit(_simulate_core, static_argnums=(4,))
+
+# the fields of a Trajectory that are not time series (simulate trims the others)
+_SUMMARY_FIELDS = ("stop_time", "stopping_distance", "max_sideslip", "spun", "stopped",
+                   "finite", "final", "initial_energy")
+
+
+def _trim(traj: Trajectory, n_steps: int) -> Trajectory:
+    """The first ``n_steps + 1`` rows of every time series of ``traj`` (a run of a longer
+    compiled loop ended at ``n_steps``: the rows after it only repeat its final state)."""
+    cut = {f.name: getattr(traj, f.name)[: n_steps + 1] for f in dataclasses.fields(traj)
+           if f.name not in _SUMMARY_FIELDS}  # fmt: skip
+    return dataclasses.replace(traj, **cut)
 
 
 # ---------------------------------------------------------------------------------------
@@ -479,7 +498,9 @@ def simulate(params, maneuver: Maneuver, *, dt: float = DEFAULT_DT, duration=Non
     table = friction_table(params)
     while True:
         n_steps = n_steps_for(duration, dt)
-        traj = _simulate_jit(params, maneuver, table, np.asarray(dt, np.dtype(dtype)), n_steps)
+        # one compiled loop per bucket of horizons (steps_bucket), run to this one
+        traj = _trim(_simulate_jit(params, maneuver, table, np.asarray(dt, np.dtype(dtype)),
+                                   steps_bucket(n_steps), np.int32(n_steps)), n_steps)  # fmt: skip
         # the horizon estimate can fall short (e.g. locked wheels on a slippery road):
         # double it until every scenario has stopped
         if not auto or duration >= MAX_AUTO_DURATION or bool(np.all(traj.stopped)):
