@@ -255,12 +255,18 @@ _SUMMARY_FIELDS = ("stop_time", "stopping_distance", "max_sideslip", "spun", "st
                    "finite", "final", "initial_energy")
 
 
-def _trim(traj: Trajectory, n_steps: int) -> Trajectory:
-    """The first ``n_steps + 1`` rows of every time series of ``traj`` (a run of a longer
-    compiled loop ended at ``n_steps``: the rows after it only repeat its final state)."""
-    cut = {f.name: getattr(traj, f.name)[: n_steps + 1] for f in dataclasses.fields(traj)
+def trim_series(traj: Trajectory, n_steps: int, axis: int = 0) -> Trajectory:
+    """The first ``n_steps + 1`` rows (along ``axis``: 1 for a batch of trajectories) of
+    every time series of ``traj``: a run of a longer compiled loop ended at ``n_steps``
+    (:func:`~twqd_jax.steps_bucket`), whose rows after it only repeat its final state."""
+    keep = (slice(None),) * axis + (slice(0, n_steps + 1),)
+    cut = {f.name: getattr(traj, f.name)[keep] for f in dataclasses.fields(traj)
            if f.name not in _SUMMARY_FIELDS}  # fmt: skip
     return dataclasses.replace(traj, **cut)
+
+
+# one dispatch for the ~23 slices (a small program per horizon, compiled in milliseconds)
+_trim_jit = jax.jit(trim_series, static_argnums=(1, 2))
 
 
 # ---------------------------------------------------------------------------------------
@@ -499,8 +505,9 @@ def simulate(params, maneuver: Maneuver, *, dt: float = DEFAULT_DT, duration=Non
     while True:
         n_steps = n_steps_for(duration, dt)
         # one compiled loop per bucket of horizons (steps_bucket), run to this one
-        traj = _trim(_simulate_jit(params, maneuver, table, np.asarray(dt, np.dtype(dtype)),
-                                   steps_bucket(n_steps), np.int32(n_steps)), n_steps)  # fmt: skip
+        traj = _simulate_jit(params, maneuver, table, np.asarray(dt, np.dtype(dtype)),
+                             steps_bucket(n_steps), np.int32(n_steps))
+        traj = _trim_jit(traj, n_steps, 0)
         # the horizon estimate can fall short (e.g. locked wheels on a slippery road):
         # double it until every scenario has stopped
         if not auto or duration >= MAX_AUTO_DURATION or bool(np.all(traj.stopped)):

@@ -50,7 +50,7 @@ from ._design import get_leaf, leaf_paths, profile_level
 from ._distributed import arranged_cpu_devices, design_id, process_share
 from ._friction import build_friction_table
 from ._inputs import Profile
-from ._integrate import run_steps
+from ._integrate import run_steps, steps_bucket
 from ._maneuver import MANEUVER_FIELDS, Maneuver, check_maneuver
 from ._simulate import (
     DEFAULT_DT,
@@ -63,6 +63,7 @@ from ._simulate import (
     n_steps_for,
     still_moving,
     stop_time_estimates,
+    trim_series,
 )
 from ._summary import (
     FLAG_FIELDS,
@@ -404,22 +405,24 @@ def _segment_fn(treedef, batched_flags, table_layout, in_shapes, n_steps: int, m
 
 @functools.lru_cache(maxsize=64)
 def _series_fn(treedef, batched_flags, shared_table: bool, n_steps: int, mesh=None):
-    """Jitted vmapped full-series runner for one chunk (cached per structure)."""
+    """Jitted vmapped full-series runner for one chunk (cached per structure; ``n_steps``
+    the loop's static length, :func:`~twqd_jax.steps_bucket`, run to a traced horizon)."""
     from jax.sharding import PartitionSpec as P
 
     p_axes = jax.tree_util.tree_unflatten(treedef, [0 if b else None for b in batched_flags])
 
-    def one(params, maneuver, table_shared, dt):
+    def one(params, maneuver, table_shared, dt, limit):
         if shared_table:
             table = table_shared.replace(scale=params.road.mu_scale)
         else:
             table = build_friction_table(params.road, params.rubber)
-        traj = _simulate_impl(params, maneuver, table, dt, n_steps)
+        traj = _simulate_impl(params, maneuver, table, dt, n_steps, limit)
         return summary_from_trajectory(traj, params), traj
 
-    f = jax.vmap(one, in_axes=(p_axes, 0, None, None), axis_name=SCENARIO_AXIS)
+    f = jax.vmap(one, in_axes=(p_axes, 0, None, None, None), axis_name=SCENARIO_AXIS)
     if mesh is not None:
-        f = jax.shard_map(f, mesh=mesh, in_specs=(_specs(treedef, batched_flags), P(_B), P(), P()),
+        f = jax.shard_map(f, mesh=mesh,
+                          in_specs=(_specs(treedef, batched_flags), P(_B), P(), P(), P()),
                           out_specs=P(_B), check_vma=False)  # fmt: skip
     return jax.jit(f)
 
@@ -814,13 +817,14 @@ def _run_series(params, flags, treedef, man_np, shared_table, todo, ids, n_steps
     """Full-series chunks (memory-bounded; each chunk's loop ends at its last stop).
     Returns ({summary field: rows}, batched Trajectory), rows in the order of ``ids``."""
     n_dev = 1 if mesh is None else mesh.devices.size
-    per = (n_steps + 1) * _SERIES_FLOATS_PER_STEP * np.dtype(dtype).itemsize
+    n_loop = steps_bucket(n_steps)  # horizons of one bucket share the compiled chunk
+    per = (n_loop + 1) * _SERIES_FLOATS_PER_STEP * np.dtype(dtype).itemsize
     b = _slots_for(batch_size, max(1, int(SERIES_CHUNK_BYTES // per)), todo.size, n_dev)
     table_shared = None
     if shared_table:
         p0 = _take(params, 0, flags) if any(flags) else params
         table_shared = friction_table(p0)
-    fn = _series_fn(treedef, flags, shared_table, n_steps, mesh)
+    fn = _series_fn(treedef, flags, shared_table, n_loop, mesh)
     run = todo[::-1]  # shortest first: chunks of similar stops
     chunks_s, chunks_t, chunks_i = [], [], []
     n_chunks = math.ceil(run.size / b)
@@ -831,10 +835,10 @@ def _run_series(params, flags, treedef, man_np, shared_table, todo, ids, n_steps
         idx = run[pos]
         p_c = _put(mesh, _take(params, idx, flags), flags)
         m_c = _put(mesh, _take(man_np, idx))
-        summ, traj = fn(p_c, m_c, table_shared, dt_arr)
+        summ, traj = fn(p_c, m_c, table_shared, dt_arr, np.int32(n_steps))
         chunks_i.append(idx)
         chunks_s.append(jax.tree_util.tree_map(np.asarray, summ))
-        chunks_t.append(jax.tree_util.tree_map(np.asarray, traj))
+        chunks_t.append(trim_series(jax.tree_util.tree_map(np.asarray, traj), n_steps, axis=1))
         _say(progress, f"chunk {c + 1}/{n_chunks}: {min((c + 1) * b, run.size)}/{run.size} "
                        f"scenarios ({time.perf_counter() - t0:.1f} s)")  # fmt: skip
     at = np.searchsorted(ids, np.concatenate(chunks_i))  # row of every run (padding repeats)
