@@ -164,6 +164,9 @@ def test_checkpoint_modes_give_the_same_gradient_on_a_braking_point_mass():
 def test_steps_bucket_is_the_power_of_two_block_count_that_holds_the_horizon():
     assert [tj.steps_bucket(n) for n in (1, 50, 51, 400, 401, 900, 1500, 1600, 1601)] == [
         50, 50, 100, 400, 800, 1600, 1600, 1600, 3200]
+    # the longest horizons in eighths of a power of two (their buffers are large)
+    assert tj.steps_bucket(204_800) == 204_800 and tj.steps_bucket(204_801) == 230_400
+    assert tj.steps_bucket(2_000_000) == 2_048_000
     with pytest.raises(ValueError, match="n_steps"):
         tj.steps_bucket(0)
 

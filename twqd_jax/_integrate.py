@@ -26,19 +26,26 @@ BLOCK = 50  # steps per block of the reverse-mode loop; blocks after the stop ar
 
 def steps_bucket(n_steps: int) -> int:
     """The static loop length for a horizon of ``n_steps`` steps: the smallest power of
-    two number of :data:`BLOCK`-step blocks that holds it (50, 100, 200, 400, 800, … steps).
+    two number of :data:`BLOCK`-step blocks that holds it (50, 100, 200, 400, 800, … steps);
+    above 4 096 blocks (204 800 steps), the next multiple of an eighth of the power of two
+    below it.
 
     A loop compiled for it runs any horizon up to it exactly (``run_steps(..., limit=)``),
     so horizons from just over half of it up to it share one compiled program: at 5 ms,
     2.05–4 s, 4.05–8 s, 8.05–16 s. The price is a series buffer at most twice as long
-    (its rows past the horizon are the held state's), against a recompile of the whole
-    loop per horizon (measured 5–11 s each for ``simulate``'s, docs/model.md §7.6)."""
+    (its rows past the horizon are the held state's; at most 1/8 longer for the longest
+    horizons, whose buffers are large), against a recompile of the whole loop per horizon
+    (measured 5–11 s each for ``simulate``'s, docs/model.md §7.6)."""
     n = int(n_steps)
     if n < 1:
         raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
+    need = -(-n // BLOCK)
     blocks = 1
-    while blocks * BLOCK < n:
+    while blocks < need:
         blocks *= 2
+    if blocks > 4096:
+        eighth = blocks // 16  # an eighth of the power of two below
+        blocks = -(-need // eighth) * eighth
     return blocks * BLOCK
 
 
@@ -229,7 +236,9 @@ def _scan_loop(step, y0, n_steps, dt, moving, record, tail, reduce, acc0, stop_w
     n_blocks = -(-n_steps // BLOCK)
     ragged = n_blocks * BLOCK != n_steps
     end = n_steps if limit is None else limit
-    sel = lambda keep, a, b: jax.tree_util.tree_map(lambda x, y: jnp.where(keep, x, y), a, b)  # noqa: E731
+
+    def sel(keep, a, b):
+        return jax.tree_util.tree_map(lambda x, y: jnp.where(keep, x, y), a, b)
 
     def one(carry, k):
         y, acc = carry

@@ -464,7 +464,9 @@ def n_steps_for(duration, dt) -> int:
 def simulate(params, maneuver: Maneuver, *, dt: float = DEFAULT_DT, duration=None) -> Trajectory:
     """Simulate one manoeuvre from brake/steer onset to rest with fixed-step RK4.
 
-    The loop is a ``jax.lax.scan`` of static length ``ceil(duration/dt)`` steps; a smooth
+    The loop is a ``jax.lax.scan`` of ``ceil(duration/dt)`` steps, compiled for the
+    bucket of horizons that holds it (:func:`~twqd_jax.steps_bucket`: at 5 ms every
+    duration in 4.05–8 s shares one program) and trimmed to its own length; a smooth
     one-way gate on the speed √(u² + v²) freezes the vehicle below
     ``params.vehicle.v_stop`` (0.1 m/s), so shapes stay static and the stop time and
     distance are differentiable; blocks of steps after the vehicle is frozen are skipped
