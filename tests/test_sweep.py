@@ -85,6 +85,27 @@ def test_sweep_equals_loop_of_simulate(case):
         _check_against_simulate(params, man, res, i)
 
 
+def test_a_longer_horizon_reuses_the_compiled_segment_and_changes_nothing_that_stopped(
+        case, monkeypatch):  # fmt: skip
+    """The horizon is a traced input of the work queue's segment: a sweep of the same
+    scenarios to 6 s after one to 4 s runs on the same compiled program (the jitted
+    segment's cache does not grow), and the scenarios that stopped within 4 s give the
+    same summary to the last bit (the same steps)."""
+    params, man, res = case
+    batched = with_leaves(params, {"road.mu_scale": np.array([1.0, 1.0, np.nan, 1.0])})
+    got, orig = [], _sweep._segment_fn
+    monkeypatch.setattr(_sweep, "_segment_fn", lambda *a, **k: got.append(orig(*a, **k)) or got[-1])
+    again = sweep(batched, man, dt=DT, duration=DURATION)
+    size = got[0]._cache_size()
+    longer = sweep(batched, man, dt=DT, duration=6.0)
+    assert got[1] is got[0] and got[0]._cache_size() == size
+    for i in (0, 1, 3):
+        assert bool(res.summary.stopped[i])
+        for f in ("total_wear", "stop_time", "stopping_distance", "max_sideslip"):
+            np.testing.assert_array_equal(getattr(longer.summary, f)[i],
+                                          getattr(again.summary, f)[i])  # fmt: skip
+
+
 # --- the work queue: segments and refills ------------------------------------------------
 MIX_V0 = [5.0, 25.0, 8.0, 22.0, 12.0, 6.0, 24.0, 16.0, 7.0, 20.0]
 MIX_MU = [1.0, 0.3, 1.0, 1.0, np.nan, 1.0, 0.35, 0.6, 0.3, 1.0]

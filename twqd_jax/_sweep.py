@@ -54,6 +54,7 @@ from ._integrate import run_steps, steps_bucket
 from ._maneuver import MANEUVER_FIELDS, Maneuver, check_maneuver
 from ._simulate import (
     DEFAULT_DT,
+    MAX_STEPS,
     _simulate_impl,
     carry_anchor,
     check_dt,
@@ -172,7 +173,7 @@ def start_carry(params, maneuver):
     return s0, _acc_init(s0), jnp.zeros_like(s0.u)
 
 
-def segment_run(params, maneuver, table, dt, carry, fresh, active, seg_len, n_steps: int, *,
+def segment_run(params, maneuver, table, dt, carry, fresh, active, seg_len, n_steps, *,
                 axis_name=None):  # fmt: skip
     """Advance one slot of the sweep's work queue by at most ``seg_len`` steps.
 
@@ -191,7 +192,8 @@ def segment_run(params, maneuver, table, dt, carry, fresh, active, seg_len, n_st
         fresh: bool, start from the initial state.  active: bool, the slot holds a
             scenario (an empty slot never keeps the loop going).
         seg_len: most steps of this segment (traced int; no recompilation per value).
-        n_steps: static horizon in steps (the same for every scenario).
+        n_steps: horizon in steps (the same for every scenario; traced int: one compiled
+            segment serves every horizon).
         axis_name: the enclosing ``vmap`` axis (shared trip count), or None.
 
     Returns:
@@ -209,8 +211,10 @@ def segment_run(params, maneuver, table, dt, carry, fresh, active, seg_len, n_st
         new, aux = step(s, kk * dt_, dt_)
         return (new, kk + 1.0, j + 1.0), aux
 
+    # the loop ends at seg_len steps or at the horizon (stop_when); its own static bound
+    # only has to hold them
     (final, k, _), acc, _, _ = run_steps(
-        step_k, (state, k, jnp.zeros_like(k)), n_steps, dt,
+        step_k, (state, k, jnp.zeros_like(k)), MAX_STEPS, dt,
         moving=lambda y: still_moving(y[0]) & active,
         stop_when=lambda y: (y[2] >= seg_len) | (y[1] >= n_steps),
         reduce=lambda a, y: _acc_update(a, y[0]), acc0=acc, axis_name=axis_name,
@@ -358,9 +362,10 @@ def _summary_shapes(params, flags, man_np):
 
 
 @functools.lru_cache(maxsize=64)
-def _segment_fn(treedef, batched_flags, table_layout, in_shapes, n_steps: int, mesh=None,
+def _segment_fn(treedef, batched_flags, table_layout, in_shapes, mesh=None,
                 man_layout=((False,) * len(MANEUVER_FIELDS), False)):
-    """Jitted vmapped :func:`segment_run` over the slots (cached per structure).
+    """Jitted vmapped :func:`segment_run` over the slots (cached per structure; the
+    horizon is traced, so sweeps of any duration share it).
 
     Every per-slot input travels in one (slots, C) array, one row per slot: the manoeuvre
     fields (a Profile's times and values, ``man_layout`` of :func:`_maneuver_layout`
@@ -379,7 +384,7 @@ def _segment_fn(treedef, batched_flags, table_layout, in_shapes, n_steps: int, m
     n_m = len(MANEUVER_FIELDS) + sum(man_layout[0])  # a Profile takes two pieces
     n_b = sum(batched_flags)
 
-    def one(fixed, table_shared, dt, carry, x, seg_len):
+    def one(fixed, table_shared, dt, carry, x, seg_len, n_steps):
         pieces = _unpack(x, in_shapes)
         maneuver = _maneuver_of(pieces[:n_m], man_layout)
         batched, fixed = iter(pieces[n_m : n_m + n_b]), iter(fixed)
@@ -396,9 +401,9 @@ def _segment_fn(treedef, batched_flags, table_layout, in_shapes, n_steps: int, m
         out = [jnp.ravel(getattr(summ, f)).astype(x.dtype) for f in SUMMARY_FIELDS]
         return carry, jnp.concatenate([*out, going.astype(x.dtype)[None]])
 
-    f = jax.vmap(one, in_axes=(None, None, None, 0, 0, None), axis_name=SCENARIO_AXIS)
+    f = jax.vmap(one, in_axes=(None, None, None, 0, 0, None, None), axis_name=SCENARIO_AXIS)
     if mesh is not None:
-        f = jax.shard_map(f, mesh=mesh, in_specs=(P(), P(), P(), P(_B), P(_B), P()),
+        f = jax.shard_map(f, mesh=mesh, in_specs=(P(), P(), P(), P(_B), P(_B), P(), P()),
                           out_specs=P(_B), check_vma=False)  # fmt: skip
     return jax.jit(f)
 
@@ -739,8 +744,7 @@ def _run_queue(params, flags, treedef, man_np, shared_table, todo, ids, n_steps,
     in_shapes = tuple(tuple(c.shape[1:]) for c in cols) + ((), ())  # + fresh, active
     design = np.concatenate([c.reshape(ids.size, -1).astype(dtype) for c in cols], axis=1)
     fixed = _put(mesh, [x for x, b in zip(p_leaves, flags) if not b], False)
-    fn = _segment_fn(treedef, flags, table_layout, in_shapes, n_steps, mesh,
-                     _maneuver_layout(man_np))
+    fn = _segment_fn(treedef, flags, table_layout, in_shapes, mesh, _maneuver_layout(man_np))
     out_shapes = _summary_shapes(params, flags, man_np)
 
     # the carry before any segment: the start carry of the first scenario in every slot
@@ -778,7 +782,8 @@ def _run_queue(params, flags, treedef, man_np, shared_table, todo, ids, n_steps,
             x[free, :-2] = design[np.searchsorted(ids, slot_of[free])]
         x[:, -2] = fresh | ~active
         x[:, -1] = active
-        carry, out = fn(fixed, table_shared, dt_arr, carry, _put(mesh, x), np.int32(seg))
+        carry, out = fn(fixed, table_shared, dt_arr, carry, _put(mesh, x), np.int32(seg),
+                        np.int32(n_steps))
         out = np.asarray(out)
         going = out[:, -1] > 0.5
         k_done[active & going] += seg  # a moving slot's device ran the whole segment
