@@ -85,6 +85,7 @@ DESIGNS = {
 }  # fmt: skip
 SWEEP_N = 10_000
 SWEEP_N_QUICK = 500
+SWEEP_REPS = 3  # warm calls of each user sweep; the median is the throughput
 SUBSAMPLE = 200
 SUBSAMPLE_QUICK = 100
 
@@ -840,7 +841,9 @@ def bench_user(tab, quick):
     for name, d in DESIGNS.items():
         designs[name] = dict(bounds=d["bounds"], n=n, method=d["method"], seed=d["seed"],
                              sub=subsample_index(n, k).tolist())  # fmt: skip
-    cfg = dict(paper=PAPER, reps=3 if quick else REPS, sweep_reps=1,
+    # the warm sweep timed 3 times, the median kept: one call on the shared cores read
+    # 2 437 scen/s where alternated fresh processes read 3 069-3 550 (2026-12-25)
+    cfg = dict(paper=PAPER, reps=3 if quick else REPS, sweep_reps=SWEEP_REPS,
                designs=designs)  # fmt: skip
     out = {}
     try:
@@ -872,7 +875,8 @@ def bench_user(tab, quick):
         s.update(throughput=thr, within=within, n_sub=n_sub, worst=worst)
         out[name] = s
         tab.add("user", f"tj.sweep, {name} design, {s['n']:,} scenarios, {user['dtype']}", thr,
-                "scen/s", f"{DESIGNS[name]['text']}; second call {s['warm']:.2f} s; first call "
+                "scen/s", f"{DESIGNS[name]['text']}; warm call {s['warm']:.2f} s (median of "
+                f"{SWEEP_REPS}); first call "
                 f"incl. compile {s['first']:.1f} s ({s['n'] / s['first']:.0f} scen/s); "
                 f"default step {s['dt'] * 1e3:g} ms, horizon {s['duration']:g} s; "
                 f"{s['n_devices']} device(s); {s['spun']} spun, "
