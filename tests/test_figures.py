@@ -64,3 +64,29 @@ def test_parse_axis_forms():
 def test_twqd_sweep_bad_axis_is_an_error(tmp_path, capsys):
     assert main(["sweep", "--v0", "fast", "--out", str(tmp_path)]) == 2
     assert "--v0" in capsys.readouterr().err
+
+
+def test_paper_cases_run_each_road_on_its_own_parameters():
+    # run_cases sweeps the manoeuvre cases and the road cases in one batch, the road cases
+    # on their presets' parameters (the compiled sweep is the one `twqd figures` uses).
+    # The brake sweep's 800/550 N m case is the road case on dry asphalt: the same
+    # scenario in two lanes, equal to rounding (float64; measured 3e-15 against the two
+    # separate sweeps run_cases made before); the other roads' friction differs, so must
+    # their wear (measured: 11-19 times the dry road's per wheel, the wheels sliding)
+    from twqd_jax._figures import ROAD_CASE, SWEEPS, run_cases
+    from twqd_jax._params import ROADS
+
+    cases = run_cases()
+    labels, road = cases["road"]
+    assert labels == [r.replace("_", " ") for r in ROADS]
+    brake_labels, brake = cases["brake"]
+    i = [m for _, m in SWEEPS["brake"]].index(ROAD_CASE)
+    j = list(ROADS).index("dry_asphalt")
+    for f in ("total_wear", "stop_time", "stopping_distance"):
+        a = np.asarray(getattr(brake.summary, f))[i]
+        b = np.asarray(getattr(road.summary, f))[j]
+        np.testing.assert_allclose(b, a, rtol=1e-12, err_msg=f)
+    wear = np.asarray(road.summary.total_wear)
+    for k in range(len(ROADS)):
+        if k != j:
+            assert np.all(np.abs(wear[k] / wear[j] - 1.0) > 0.01), (ROADS[k], wear[k], wear[j])

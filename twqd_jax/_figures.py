@@ -128,31 +128,29 @@ def run_cases(params=None, *, dt=DEFAULT_DT, progress=False, road_params=None):
         params: dry-asphalt :class:`~twqd_jax.Params` of the manoeuvre sweeps (default
             :func:`~twqd_jax.default_params`).
         dt: RK4 step [s].
-        road_params: list of (label, Params) for the road sweep; default the three presets
-            with ``params``' friction model.
+        road_params: list of (label, Params) for the road sweep, in ``params``' friction
+            model (all the scenarios run as one sweep); default the three presets.
 
     Returns:
         dict: ``"validation"`` → (labels, SweepResult), and the same for ``"speed"``,
         ``"brake"``, ``"steer"``, ``"road"``.
     """
     params = default_params() if params is None else params
-    labels, mans = ["validation"], [VALIDATION]
-    for name, cases in SWEEPS.items():
-        for lab, m in cases:
-            labels.append(f"{name}:{lab}")
-            mans.append(m)
-    res = sweep(params, _stack_maneuvers(mans), dt=dt, full_series=True, progress=progress)
+    mans = [VALIDATION] + [m for cases in SWEEPS.values() for _, m in cases]
+    if road_params is None:
+        road_params = [(r.replace("_", " "), default_params(r, params.road.model)) for r in ROADS]
+    # one sweep of every scenario, the road cases on their own parameters: one compiled
+    # program where a sweep on shared parameters and one on stacked parameters were two
+    n = len(mans)
+    stacked = stack_params([params] * n + [p for _, p in road_params])
+    man = _stack_maneuvers(mans + [ROAD_CASE] * len(road_params))
+    res = sweep(stacked, man, dt=dt, full_series=True, progress=progress)
     out = {"validation": (["validation"], _subset(res, [0]))}
     i = 1
     for name, cases in SWEEPS.items():
         out[name] = ([lab for lab, _ in cases], _subset(res, list(range(i, i + len(cases)))))
         i += len(cases)
-    if road_params is None:
-        road_params = [(r.replace("_", " "), default_params(r, params.road.model)) for r in ROADS]
-    stacked = stack_params([p for _, p in road_params])
-    man = _stack_maneuvers([ROAD_CASE] * len(road_params))
-    road = sweep(stacked, man, dt=dt, full_series=True, progress=progress)
-    out["road"] = ([lab for lab, _ in road_params], road)
+    out["road"] = ([lab for lab, _ in road_params], _subset(res, list(range(n, len(res)))))
     return out
 
 
