@@ -79,7 +79,7 @@ def test_paper_cases_run_each_road_on_its_own_parameters():
     cases = run_cases()
     labels, road = cases["road"]
     assert labels == [r.replace("_", " ") for r in ROADS]
-    brake_labels, brake = cases["brake"]
+    _, brake = cases["brake"]
     i = [m for _, m in SWEEPS["brake"]].index(ROAD_CASE)
     j = list(ROADS).index("dry_asphalt")
     for f in ("total_wear", "stop_time", "stopping_distance"):
